@@ -1,0 +1,166 @@
+"""Parallel survey strips for one view direction: spacing, capture points, boustrophedon order.
+
+Strips are laid out so that the *optical-axis ground points* sweep the area grown by half a footprint
+chord; for obliques the drone lines are then shifted against the look direction by the footprint
+centre offset (≈ H / tan|pitch|), so facades on the area boundary are seen. Drone lines are cut out of
+no-fly polygons (holes and their keep-out buffer).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, MultiPolygon, Polygon
+
+from ofs_mission.geo.footprint import Footprint
+from ofs_mission.geo.minkowski import minkowski_sum
+
+
+@dataclass(frozen=True)
+class StripLayout:
+    """How one direction's strips are spaced, from its footprint and the requested overlaps."""
+
+    grid_angle_deg: float  # azimuth of the flight lines
+    strip_spacing_m: float  # (1 − side_overlap) × footprint chord across track
+    photo_spacing_m: float  # (1 − front_overlap) × footprint chord along track
+    footprint_across_m: float
+    footprint_along_m: float
+
+
+@dataclass(frozen=True)
+class Strip:
+    """One straight flight segment with its capture points, all in local metres."""
+
+    start_xy: np.ndarray
+    end_xy: np.ndarray
+    photos_xy: np.ndarray  # (N, 2) drone positions at capture, start to end
+
+    @property
+    def length_m(self) -> float:
+        return float(np.linalg.norm(self.end_xy - self.start_xy))
+
+
+def track_axes(grid_angle_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Unit along-track (towards the azimuth) and across-track (to its right) vectors."""
+    a = math.radians(grid_angle_deg)
+    return np.array([math.sin(a), math.cos(a)]), np.array([math.cos(a), -math.sin(a)])
+
+
+def strip_layout(fp: Footprint, grid_angle_deg: float, front_overlap: float, side_overlap: float) -> StripLayout:
+    """Spacings from the footprint chords through its centre point along and across the track."""
+    across = fp.chord_m(grid_angle_deg + 90.0)
+    along = fp.chord_m(grid_angle_deg)
+    return StripLayout(
+        grid_angle_deg=grid_angle_deg,
+        strip_spacing_m=(1.0 - side_overlap) * across,
+        photo_spacing_m=(1.0 - front_overlap) * along,
+        footprint_across_m=across,
+        footprint_along_m=along,
+    )
+
+
+def auto_grid_angle(area: Polygon | MultiPolygon) -> float:
+    """Line azimuth with the fewest turns: lines parallel to the hull edge of minimum width."""
+    hull = np.asarray(area.convex_hull.exterior.coords)[:, :2]
+    best_angle, best_width = 0.0, math.inf
+    for a, b in zip(hull[:-1], hull[1:], strict=True):
+        d = b - a
+        if np.hypot(*d) < 1e-9:
+            continue
+        azimuth = math.degrees(math.atan2(d[0], d[1])) % 180.0
+        _, across = track_axes(azimuth)
+        proj = hull @ across
+        width = float(proj.max() - proj.min())
+        if width < best_width - 1e-6:
+            best_angle, best_width = azimuth, width
+    return round(best_angle, 6)
+
+
+def coverage_region(area: Polygon | MultiPolygon, layout: StripLayout) -> Polygon | MultiPolygon:
+    """Area grown by half the footprint chords (in the track frame) so edge points get full overlap."""
+    along, across = track_axes(layout.grid_angle_deg)
+    ha, hc = layout.footprint_along_m / 2.0, layout.footprint_across_m / 2.0
+    rect = np.array([s * ha * along + t * hc * across for s, t in ((1, 1), (1, -1), (-1, -1), (-1, 1))])
+    return minkowski_sum(area, rect)
+
+
+def layout_strips(
+    area: Polygon | MultiPolygon,
+    layout: StripLayout,
+    centre_offset_xy: np.ndarray,
+    no_fly: Polygon | MultiPolygon | None = None,
+) -> list[list[Strip]]:
+    """Strips per flight line (lines ordered across track, segments along it), not yet ordered for flight."""
+    region = coverage_region(area, layout)
+    along, across = track_axes(layout.grid_angle_deg)
+    pts = np.asarray(shapely.get_coordinates(region))
+    c = pts @ across
+    a = pts @ along
+    n_lines = max(1, math.ceil((c.max() - c.min()) / layout.strip_spacing_m) + 1)
+    c_mid = (c.max() + c.min()) / 2.0
+    offsets = c_mid + (np.arange(n_lines) - (n_lines - 1) / 2.0) * layout.strip_spacing_m
+    a0, a1 = a.min() - 1.0, a.max() + 1.0
+    lines = []
+    for off in offsets:
+        ground = LineString([a0 * along + off * across, a1 * along + off * across]).intersection(region)
+        segments = [s for s in _line_parts(ground) if s.length > 1e-6]
+        strips = []
+        for seg in segments:
+            drone = shapely.transform(seg, lambda xy: xy - centre_offset_xy)
+            pieces = _line_parts(drone.difference(no_fly)) if no_fly is not None else [drone]
+            strips += [_strip_with_photos(p, along, layout.photo_spacing_m, no_fly) for p in pieces if p.length > 1e-6]
+        strips.sort(key=lambda s: float(s.start_xy @ along))
+        if strips:
+            lines.append(strips)
+    return lines
+
+
+def boustrophedon(lines: list[list[Strip]], start_xy: np.ndarray) -> list[Strip]:
+    """Lawnmower order over the lines; of the four corner entries, the one nearest ``start_xy``."""
+    best: list[Strip] = []
+    best_d = math.inf
+    for line_order in (lines, lines[::-1]):
+        for first_forward in (True, False):
+            order = []
+            for i, line in enumerate(line_order):
+                forward = first_forward == (i % 2 == 0)
+                order += line if forward else [_reverse(s) for s in line[::-1]]
+            d = float(np.linalg.norm(order[0].start_xy - start_xy)) if order else 0.0
+            if d < best_d - 1e-9:
+                best, best_d = order, d
+    return best
+
+
+def _strip_with_photos(seg: LineString, along: np.ndarray, spacing: float, no_fly) -> Strip:  # type: ignore[no-untyped-def]
+    coords = np.asarray(seg.coords)[:, :2]
+    start, end = coords[0], coords[-1]
+    if (end - start) @ along < 0:
+        start, end = end, start
+    length = float(np.linalg.norm(end - start))
+    direction = (end - start) / length
+    n = math.ceil(length / spacing - 1e-9) + 1
+    overshoot = (n - 1) * spacing - length
+    s_ext, e_ext = start - direction * overshoot / 2, end + direction * overshoot / 2
+    if no_fly is not None and LineString([s_ext, e_ext]).crosses(no_fly):
+        n = max(1, math.floor(length / spacing + 1e-9) + 1)
+        s_ext, e_ext = start, start + direction * (n - 1) * spacing
+    photos = s_ext + np.outer(np.arange(n) * spacing, direction)
+    return Strip(start_xy=s_ext, end_xy=e_ext if n > 1 else s_ext, photos_xy=photos)
+
+
+def _reverse(strip: Strip) -> Strip:
+    return Strip(start_xy=strip.end_xy, end_xy=strip.start_xy, photos_xy=strip.photos_xy[::-1].copy())
+
+
+def _line_parts(geom) -> list[LineString]:  # type: ignore[no-untyped-def]
+    if geom.is_empty:
+        return []
+    if isinstance(geom, LineString):
+        return [geom]
+    parts = []
+    for g in getattr(geom, "geoms", []):
+        parts += _line_parts(g)
+    return parts

@@ -1,0 +1,1 @@
+"""OpenFlyScan: survey planning, adapters, simulation, quality and reconstruction."""

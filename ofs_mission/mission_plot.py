@@ -1,0 +1,57 @@
+"""``mission.png``: area, strips coloured by direction, photos, home and sortie boundaries."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+from ofs_mission.mission import Mission
+
+DIRECTION_COLOURS = {"nadir": "#1f77b4", "N": "#d62728", "E": "#2ca02c", "S": "#ff7f0e", "W": "#9467bd"}
+
+
+def render_mission_png(mission: Mission, title: str | None = None) -> bytes:
+    """Render the plan map in the local metric frame and return PNG bytes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import shapely
+    from shapely.geometry import shape
+
+    frame = mission.frame
+    fig, ax = plt.subplots(figsize=(9, 9), dpi=110)
+    area = shapely.transform(shape(mission.area), frame.to_local_array)
+    for poly in getattr(area, "geoms", [area]):
+        ax.fill(*poly.exterior.xy, color="#e8e8e8", zorder=0)
+        ax.plot(*poly.exterior.xy, color="black", lw=1.5, zorder=1)
+        for hole in poly.interiors:
+            ax.fill(*hole.xy, color="white", hatch="//", edgecolor="#999", zorder=1)
+    seen: set[str] = set()
+    for leg in mission.legs:
+        xy = frame.to_local_array(np.array([[w.lon_deg, w.lat_deg] for w in leg.waypoints]))
+        colour = DIRECTION_COLOURS.get(leg.direction, "#8c564b")
+        label = leg.direction if leg.direction not in seen else None
+        seen.add(leg.direction)
+        ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.0, alpha=0.8, label=label, zorder=2)
+        photos = frame.to_local_array(np.array([[lon, lat] for lat, lon in leg.photos]))
+        ax.scatter(photos[:, 0], photos[:, 1], s=2, color=colour, zorder=3)
+    for sortie in mission.sorties[1:]:
+        first = mission.legs[sortie.leg_indices[0]].waypoints[0]
+        x, y = frame.to_local(first.lon_deg, first.lat_deg)
+        ax.scatter([x], [y], marker="D", s=60, facecolor="none", edgecolor="black", zorder=5)
+        ax.annotate(f"sortie {sortie.index + 1}", (x, y), xytext=(5, 5), textcoords="offset points", fontsize=8)
+    hx, hy = frame.to_local(mission.home.lon_deg, mission.home.lat_deg)
+    ax.scatter([hx], [hy], marker="*", s=250, color="gold", edgecolor="black", zorder=6, label="home")
+    s = mission.summary
+    ax.set_title(title or f"{s.image_count} photos · {s.sortie_count} sorties · {s.flight_time_s / 60:.1f} min")
+    ax.set_xlabel("east [m]")
+    ax.set_ylabel("north [m]")
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", bbox_inches="tight")
+    plt.close(fig)
+    return buf.getvalue()

@@ -1,0 +1,134 @@
+"""``plan_survey(area, camera, settings) -> Mission``: the multidirectional oblique survey planner."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from ofs_mission.errors import PlanningError
+from ofs_mission.flight_time import FlightModel
+from ofs_mission.geo.area import SurveyArea
+from ofs_mission.geo.camera import Camera
+from ofs_mission.geo.footprint import Footprint, compute_footprint
+from ofs_mission.geo.routing import NoFlyRouter
+from ofs_mission.geo.strips import StripLayout, auto_grid_angle, boustrophedon, layout_strips, strip_layout
+from ofs_mission.mission import Home, Mission
+from ofs_mission.mission_build import build_mission
+from ofs_mission.settings import PlanSettings, direction_azimuth
+from ofs_mission.sorties import LegPlan, pack_sorties
+
+
+@dataclass(frozen=True)
+class DirectionPlan:
+    """One view direction's geometry, speed and strips in flight order."""
+
+    direction: str
+    look_azimuth_deg: float
+    gimbal_pitch_deg: float
+    footprint: Footprint
+    layout: StripLayout
+    speed_m_s: float
+    speed_limit_reason: str
+    legs: list[LegPlan]
+
+
+def choose_speed(camera: Camera, photo_spacing_m: float, user_speed: float | None) -> tuple[float, str]:
+    """``v = min(v_user, v_max_camera, s_photo / T_min)`` and which of the three binds."""
+    limits = {"max_speed": camera.max_speed_m_s}
+    if camera.min_capture_interval_s > 0:
+        limits["capture_interval"] = photo_spacing_m / camera.min_capture_interval_s
+    if user_speed is not None:
+        limits["user"] = user_speed
+    reason = min(limits, key=lambda k: (limits[k], k != "user"))
+    return limits[reason], reason
+
+
+def capture_mode_for(camera: Camera, settings: PlanSettings) -> str:
+    """Timed shooting for DJI consumer apps (they ignore distance triggers), distance for MAVLink."""
+    if settings.capture_mode:
+        return settings.capture_mode
+    return "interval" if camera.sdk.startswith("msdk") else "distance"
+
+
+def plan_direction(
+    area: SurveyArea, camera: Camera, settings: PlanSettings, direction: str, grid_angle_deg: float,
+    no_fly, start_xy: np.ndarray, interval_mode: bool,  # type: ignore[no-untyped-def]
+) -> DirectionPlan:
+    """Footprint → spacings → speed → strips in boustrophedon order starting near ``start_xy``."""
+    look = direction_azimuth(direction)
+    nadir = look is None
+    pitch = settings.nadir_pitch_deg if nadir else settings.oblique_pitch_deg
+    look_az = grid_angle_deg if nadir else float(look)
+    fp = compute_footprint(camera, settings.altitude_m, pitch, look_az)
+    layout = strip_layout(fp, grid_angle_deg, settings.front_overlap, settings.side_overlap)
+    if layout.photo_spacing_m <= 0.05 or layout.strip_spacing_m <= 0.05:
+        raise PlanningError(f"{direction}: overlaps leave no spacing between photos or strips")
+    speed, reason = choose_speed(camera, layout.photo_spacing_m, settings.speed_m_s)
+    if interval_mode:  # DJI timed shots take whole seconds: slow down so v·T stays s_photo
+        speed = layout.photo_spacing_m / math.ceil(layout.photo_spacing_m / speed - 1e-9)
+    offset = np.zeros(2) if nadir else fp.centre_m
+    lines = layout_strips(area.polygon_local, layout, offset, no_fly)
+    strips = boustrophedon(lines, start_xy)
+    legs = [
+        LegPlan(
+            direction=direction,
+            look_azimuth_deg=look_az,
+            gimbal_pitch_deg=pitch,
+            heading_deg=_track_heading(s.start_xy, s.end_xy, grid_angle_deg) if nadir else look_az,
+            speed_m_s=speed,
+            start_xy=s.start_xy,
+            end_xy=s.end_xy,
+            photos_xy=s.photos_xy,
+        )
+        for s in strips
+    ]
+    return DirectionPlan(direction, look_az, pitch, fp, layout, speed, reason, legs)
+
+
+def plan_survey(
+    area: SurveyArea, camera: Camera, settings: PlanSettings, home: Home | None = None
+) -> Mission:
+    """Plan every requested direction over ``area`` and split the result into battery sorties."""
+    home = home or _default_home(area)
+    home_xy = np.array(area.frame.to_local(home.lon_deg, home.lat_deg))
+    grid = settings.grid_angle_deg if settings.grid_angle_deg is not None else auto_grid_angle(area.polygon_local)
+    no_fly = _no_fly(area, settings.keepout_m)
+    interval_mode = capture_mode_for(camera, settings) == "interval"
+    plans, pos = [], home_xy
+    for direction in settings.directions:
+        plan = plan_direction(area, camera, settings, direction, grid, no_fly, pos, interval_mode)
+        if plan.legs:
+            pos = plan.legs[-1].end_xy
+        plans.append(plan)
+    model = FlightModel.from_camera(camera, settings.transit_speed_m_s)
+    router = NoFlyRouter([shapely.buffer(h, settings.keepout_m) for h in area.holes_local])
+    budget = camera.flight_time_s * (1.0 - settings.reserve)
+    all_legs = [leg for p in plans for leg in p.legs]
+    sorties = pack_sorties(all_legs, home_xy, settings.altitude_m, model, router, budget)
+    return build_mission(area, camera, settings, home, plans, sorties, interval_mode)
+
+
+def _default_home(area: SurveyArea) -> Home:
+    """Without ``--home``: the point of the area boundary nearest its centre (a reachable take-off spot)."""
+    poly = area.polygon_local
+    boundary = poly.exterior if hasattr(poly, "exterior") else poly.convex_hull.exterior
+    p = boundary.interpolate(boundary.project(poly.centroid))
+    lon, lat = area.frame.to_wgs84(p.x, p.y)
+    return Home(lat_deg=round(float(lat), 9), lon_deg=round(float(lon), 9))
+
+
+def _no_fly(area: SurveyArea, keepout_m: float):  # type: ignore[no-untyped-def]
+    holes = area.holes_local
+    if not holes:
+        return None
+    return shapely.union_all([shapely.buffer(h, keepout_m) if keepout_m else h for h in holes])
+
+
+def _track_heading(a: np.ndarray, b: np.ndarray, fallback: float) -> float:
+    d = b - a
+    if np.hypot(*d) < 1e-9:
+        return fallback
+    return round(math.degrees(math.atan2(d[0], d[1])) % 360.0, 9)
