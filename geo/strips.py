@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, MultiPolygon, Polygon
+from shapely.geometry import LineString, MultiPoint, MultiPolygon, Polygon
 
 from ofs_mission.geo.footprint import Footprint
 from ofs_mission.geo.minkowski import minkowski_sum
@@ -21,13 +21,18 @@ from ofs_mission.geo.minkowski import minkowski_sum
 
 @dataclass(frozen=True)
 class StripLayout:
-    """How one direction's strips are spaced, from its footprint and the requested overlaps."""
+    """How one direction's strips are spaced, from its footprint and the requested overlaps.
+
+    Spacings come from the largest track-aligned rectangle inside the footprint (the footprint itself at
+    nadir), so the requested overlap holds over the whole image, not only at its centre.
+    """
 
     grid_angle_deg: float  # azimuth of the flight lines
-    strip_spacing_m: float  # (1 − side_overlap) × footprint chord across track
-    photo_spacing_m: float  # (1 − front_overlap) × footprint chord along track
+    strip_spacing_m: float  # (1 − side_overlap) × footprint width across track
+    photo_spacing_m: float  # (1 − front_overlap) × footprint length along track
     footprint_across_m: float
     footprint_along_m: float
+    rect_centre_m: np.ndarray  # centre of that rectangle relative to the drone, local x/y
 
 
 @dataclass(frozen=True)
@@ -50,16 +55,64 @@ def track_axes(grid_angle_deg: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def strip_layout(fp: Footprint, grid_angle_deg: float, front_overlap: float, side_overlap: float) -> StripLayout:
-    """Spacings from the footprint chords through its centre point along and across the track."""
-    across = fp.chord_m(grid_angle_deg + 90.0)
-    along = fp.chord_m(grid_angle_deg)
+    """Spacings from the footprint's largest inscribed track-aligned rectangle."""
+    along, across = track_axes(grid_angle_deg)
+    centre = (float(fp.centre_m @ along), float(fp.centre_m @ across))
+    (a_lo, a_hi), (c_lo, c_hi) = inscribed_rectangle(fp.corners_m @ along, fp.corners_m @ across, centre)
+    centre = (a_lo + a_hi) / 2 * along + (c_lo + c_hi) / 2 * across
     return StripLayout(
         grid_angle_deg=grid_angle_deg,
-        strip_spacing_m=(1.0 - side_overlap) * across,
-        photo_spacing_m=(1.0 - front_overlap) * along,
-        footprint_across_m=across,
-        footprint_along_m=along,
+        strip_spacing_m=(1.0 - side_overlap) * (c_hi - c_lo),
+        photo_spacing_m=(1.0 - front_overlap) * (a_hi - a_lo),
+        footprint_across_m=c_hi - c_lo,
+        footprint_along_m=a_hi - a_lo,
+        rect_centre_m=centre,
     )
+
+
+def inscribed_rectangle(a: np.ndarray, c: np.ndarray, centre: tuple[float, float], samples: int = 81):
+    """Largest axis-aligned rectangle in the convex polygon (a, c) that contains ``centre`` (the optical axis).
+
+    Keeping the optical-axis point inside stops the rectangle drifting into the oblique far field.
+
+    Along-track bounds at across position c are lo(c) convex / hi(c) concave, so a rectangle over
+    [c1, c2] spans [max(lo(c1), lo(c2)), min(hi(c1), hi(c2))]; search (c1, c2) on a grid.
+    """
+    a_c, c_c = centre
+    grid = np.unique(np.concatenate([np.linspace(c.min(), c.max(), samples), c]))
+    lo, hi = _along_bounds(a, c, grid)
+    best, best_area = ((a_c, a_c), (c_c, c_c)), -1.0
+    for i in np.flatnonzero(grid <= c_c + 1e-9):
+        j = np.flatnonzero(grid >= max(c_c - 1e-9, grid[i] + 1e-12))
+        a_lo, a_hi = np.maximum(lo[i], lo[j]), np.minimum(hi[i], hi[j])
+        ok = (a_lo <= a_c + 1e-9) & (a_hi >= a_c - 1e-9) & (a_hi > a_lo)
+        area = np.where(ok, (a_hi - a_lo) * (grid[j] - grid[i]), -1.0)
+        if area.size and area.max() > best_area:
+            k = int(np.argmax(area))
+            best_area = float(area[k])
+            jj = j[k]
+            best = ((max(lo[i], lo[jj]), min(hi[i], hi[jj])), (grid[i], grid[jj]))
+    (a_lo, a_hi), (c_lo, c_hi) = best
+    return (float(a_lo), float(a_hi)), (float(c_lo), float(c_hi))
+
+
+def _along_bounds(a: np.ndarray, c: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each across value in ``grid``, the along-track extent of the convex polygon (a, c)."""
+    lo, hi = np.full(len(grid), np.inf), np.full(len(grid), -np.inf)
+    n = len(a)
+    for k in range(n):
+        a0, c0, a1, c1 = a[k], c[k], a[(k + 1) % n], c[(k + 1) % n]
+        if abs(c1 - c0) < 1e-12:
+            hit = np.isclose(grid, c0)
+            lo[hit] = np.minimum(lo[hit], min(a0, a1))
+            hi[hit] = np.maximum(hi[hit], max(a0, a1))
+            continue
+        t = (grid - c0) / (c1 - c0)
+        ok = (t >= -1e-9) & (t <= 1 + 1e-9)
+        val = a0 + np.clip(t, 0, 1) * (a1 - a0)
+        lo[ok] = np.minimum(lo[ok], val[ok])
+        hi[ok] = np.maximum(hi[ok], val[ok])
+    return lo, hi
 
 
 def auto_grid_angle(area: Polygon | MultiPolygon) -> float:
@@ -79,22 +132,33 @@ def auto_grid_angle(area: Polygon | MultiPolygon) -> float:
     return round(best_angle, 6)
 
 
-def coverage_region(area: Polygon | MultiPolygon, layout: StripLayout) -> Polygon | MultiPolygon:
-    """Area grown by half the footprint chords (in the track frame) so edge points get full overlap."""
+def coverage_region(area: Polygon | MultiPolygon, footprint: Footprint, layout: StripLayout):  # type: ignore[no-untyped-def]
+    """Where the rectangle-centre ground points must sweep (relative to the drone: ``layout.rect_centre_m``).
+
+    A ground point q is inside the spacing rectangle R of every rectangle centre in q + (c_R − R), and
+    the optical axis hits q from the centre point q + (c_R − C); the region is the area's Minkowski sum
+    with the hull of both, so every point gets the full overlap and is seen along the optical axis.
+    """
     along, across = track_axes(layout.grid_angle_deg)
     ha, hc = layout.footprint_along_m / 2.0, layout.footprint_across_m / 2.0
-    rect = np.array([s * ha * along + t * hc * across for s, t in ((1, 1), (1, -1), (-1, -1), (-1, 1))])
-    return minkowski_sum(area, rect)
+    reflected = [s * ha * along + t * hc * across for s, t in ((1, 1), (1, -1), (-1, -1), (-1, 1))]
+    kernel = np.array([*reflected, layout.rect_centre_m - footprint.centre_m])
+    return minkowski_sum(area, np.asarray(MultiPoint(kernel).convex_hull.exterior.coords)[:-1])
 
 
 def layout_strips(
     area: Polygon | MultiPolygon,
     layout: StripLayout,
-    centre_offset_xy: np.ndarray,
+    footprint: Footprint,
     no_fly: Polygon | MultiPolygon | None = None,
 ) -> list[list[Strip]]:
-    """Strips per flight line (lines ordered across track, segments along it), not yet ordered for flight."""
-    region = coverage_region(area, layout)
+    """Strips per flight line (lines ordered across track, segments along it), not yet ordered for flight.
+
+    The rectangle-centre lines are then moved by −c_R to where the drone flies (for obliques this
+    is the outward shift of ≈ H / tan|pitch| against the look direction).
+    """
+    region = coverage_region(area, footprint, layout)
+    centre_offset_xy = layout.rect_centre_m
     along, across = track_axes(layout.grid_angle_deg)
     pts = np.asarray(shapely.get_coordinates(region))
     c = pts @ across
@@ -164,3 +228,8 @@ def _line_parts(geom) -> list[LineString]:  # type: ignore[no-untyped-def]
     for g in getattr(geom, "geoms", []):
         parts += _line_parts(g)
     return parts
+
+
+def guaranteed_views(front_overlap: float, side_overlap: float) -> int:
+    """Images that see every area point of one direction: ⌊1/(1−f)⌋ · ⌊1/(1−s)⌋ (rectangle lattice)."""
+    return math.floor(1.0 / (1.0 - front_overlap) + 1e-9) * math.floor(1.0 / (1.0 - side_overlap) + 1e-9)

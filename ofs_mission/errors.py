@@ -34,3 +34,27 @@ class MissionFormatError(OfsError, ValueError):
 
 class LinkError(OfsError, ConnectionError):
     """A vehicle link failed: no answer, refused upload, or a read-back that does not match."""
+
+
+class CaptureFormatError(OfsError, ValueError):
+    """A capture manifest does not match the ``ofs.captures/1`` schema."""
+
+
+class SceneError(OfsError, ValueError):
+    """A synthetic scene directory is missing, malformed, or its options are impossible."""
+
+
+class ServiceError(OfsError, RuntimeError):
+    """The workstation service cannot start, or a client cannot deliver to it."""
+
+
+class TargetsFormatError(OfsError, ValueError):
+    """A reacquisition targets file does not match the ``ofs.targets/1`` schema."""
+
+
+class ReacquisitionError(OfsError, ValueError):
+    """Reacquisition inputs or limits that cannot produce a plan (no surface, impossible limits, ...)."""
+
+
+class MissionRejectedError(LinkError):
+    """The vehicle answered a mission transfer with a MAV_MISSION_RESULT error (NO_SPACE, UNSUPPORTED, ...)."""

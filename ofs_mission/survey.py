@@ -69,8 +69,7 @@ def plan_direction(
     speed, reason = choose_speed(camera, layout.photo_spacing_m, settings.speed_m_s)
     if interval_mode:  # DJI timed shots take whole seconds: slow down so v·T stays s_photo
         speed = layout.photo_spacing_m / math.ceil(layout.photo_spacing_m / speed - 1e-9)
-    offset = np.zeros(2) if nadir else fp.centre_m
-    lines = layout_strips(area.polygon_local, layout, offset, no_fly)
+    lines = layout_strips(area.polygon_local, layout, fp, no_fly)
     strips = boustrophedon(lines, start_xy)
     legs = [
         LegPlan(

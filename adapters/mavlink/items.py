@@ -1,0 +1,174 @@
+"""One sortie → the MISSION_ITEM_INT list a PX4 or ArduPilot autopilot flies.
+
+Frames follow MAVLink's convention that PX4 enforces (survey-planning.md, "How PX4 treats mission
+items"): positional items in MAV_FRAME_GLOBAL_RELATIVE_ALT_INT (6), DO_*, camera, gimbal and RTL items in
+MAV_FRAME_MISSION (2) — a DO item in frame 6 makes PX4 answer MAV_MISSION_UNSUPPORTED. Heading goes in
+NAV_WAYPOINT param 4 (PX4 takes no CONDITION_YAW in missions). Params are float32 on the wire, so they are
+rounded to float32 here and a read-back compares exactly.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+
+from ofs_mission.adapters.route import RoutePoint, sortie_route, transit_speed_m_s
+from ofs_mission.errors import MissionFormatError
+from ofs_mission.mission import Leg, Mission
+
+# MAV_CMD / MAV_FRAME numbers (MAVLink common.xml)
+NAV_WAYPOINT = 16
+NAV_RETURN_TO_LAUNCH = 20
+NAV_TAKEOFF = 22
+DO_CHANGE_SPEED = 178
+DO_MOUNT_CONTROL = 205
+DO_SET_CAM_TRIGG_DIST = 206
+DO_GIMBAL_MANAGER_PITCHYAW = 1000
+IMAGE_START_CAPTURE = 2000
+IMAGE_STOP_CAPTURE = 2001
+FRAME_GLOBAL = 0
+FRAME_MISSION = 2
+FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})  # x/y are lat/lon · 1e7 in these
+MOUNT_MODE_MAVLINK_TARGETING = 2
+GIMBAL_FLAGS_ROLL_PITCH_LOCK = 4 | 8  # GIMBAL_MANAGER_FLAGS_ROLL_LOCK | PITCH_LOCK: pitch is earth-frame
+FIRMWARES = ("px4", "ardupilot")
+
+
+def f32(value: float) -> float:
+    """``value`` rounded to the float32 the wire carries."""
+    return struct.unpack("<f", struct.pack("<f", float(value)))[0]
+
+
+@dataclass(frozen=True, kw_only=True)
+class MissionItem:
+    """The fields of MAVLink's MISSION_ITEM_INT (target ids aside); x/y are lat/lon · 1e7 in global frames."""
+
+    seq: int
+    frame: int
+    command: int
+    current: int = 0
+    autocontinue: int = 1
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float = 0.0
+    x: int = 0
+    y: int = 0
+    z: float = 0.0
+    mission_type: int = 0
+
+    @property
+    def is_global(self) -> bool:
+        return self.frame in GLOBAL_FRAMES
+
+    def key(self) -> tuple:
+        """Everything a vehicle must store, float32-rounded, NaN-safe: equal keys mean the same item."""
+        floats = tuple(_nan_safe(f32(v)) for v in (self.param1, self.param2, self.param3, self.param4, self.z))
+        return (self.seq, self.frame, self.command, self.autocontinue, self.x, self.y, self.mission_type, floats)
+
+
+def _nan_safe(v: float) -> float | str:
+    return "nan" if math.isnan(v) else v
+
+
+class _Builder:
+    """Accumulates items with running sequence numbers and the vehicle's current speed."""
+
+    def __init__(self, firmware: str) -> None:
+        self.firmware = firmware
+        self.items: list[MissionItem] = []
+        self.speed: float | None = None
+        self.pitch: float | None = None
+
+    def add(self, command: int, frame: int, params: tuple[float, ...] = (), x: int = 0, y: int = 0,
+            z: float = 0.0) -> None:
+        p = [f32(v) for v in (*params, 0.0, 0.0, 0.0, 0.0)[:4]]
+        self.items.append(MissionItem(seq=len(self.items), frame=frame, command=command, param1=p[0],
+                                      param2=p[1], param3=p[2], param4=p[3], x=x, y=y, z=f32(z)))
+
+    def do(self, command: int, *params: float, x: int = 0, y: int = 0, z: float = 0.0) -> None:
+        self.add(command, FRAME_MISSION, params, x, y, z)
+
+    def nav(self, command: int, lat: float, lon: float, alt: float, *params: float) -> None:
+        self.add(command, FRAME_GLOBAL_RELATIVE_ALT_INT, params, _e7(lat), _e7(lon), alt)
+
+    def set_speed(self, speed_m_s: float) -> None:
+        """DO_CHANGE_SPEED (p1 = 1 ground speed, p2 = m/s, p3 = −1 throttle unchanged) when it changes."""
+        if self.speed is None or abs(self.speed - speed_m_s) > 1e-3:
+            self.do(DO_CHANGE_SPEED, 1.0, speed_m_s, -1.0, 0.0)
+            self.speed = speed_m_s
+
+    def gimbal(self, pitch_deg: float) -> None:
+        """Point the camera: DO_GIMBAL_MANAGER_PITCHYAW on PX4, DO_MOUNT_CONTROL on ArduPilot (on change)."""
+        if self.pitch is not None and abs(self.pitch - pitch_deg) < 1e-3:
+            return
+        self.pitch = pitch_deg
+        if self.firmware == "px4":
+            self.do(DO_GIMBAL_MANAGER_PITCHYAW, pitch_deg, 0.0, math.nan, math.nan, x=GIMBAL_FLAGS_ROLL_PITCH_LOCK)
+        else:
+            self.do(DO_MOUNT_CONTROL, pitch_deg, 0.0, 0.0, 0.0, z=MOUNT_MODE_MAVLINK_TARGETING)
+
+
+def _e7(deg: float) -> int:
+    return int(round(deg * 1e7))
+
+
+def _heading(deg: float) -> float:
+    """Yaw for NAV_WAYPOINT param 4 in [0, 360): PX4 stores it wrapped to [0, 2π) and reads it back so."""
+    return float(deg) % 360.0
+
+
+def _start_capture(b: _Builder, leg: Leg) -> None:
+    if leg.capture.mode == "interval":
+        b.do(IMAGE_START_CAPTURE, 0.0, leg.capture.interval_s, 0.0, 0.0)
+    else:  # p3 = 1: one photo at once, so the strip entry is covered (ArduPilot #13779)
+        b.do(DO_SET_CAM_TRIGG_DIST, leg.capture.distance_m, 0.0, 1.0, 0.0)
+
+
+def _stop_capture(b: _Builder, leg: Leg) -> None:
+    if leg.capture.mode == "interval":
+        b.do(IMAGE_STOP_CAPTURE, 0.0)
+    else:
+        b.do(DO_SET_CAM_TRIGG_DIST, 0.0, 0.0, 0.0, 0.0)
+
+
+def _point(b: _Builder, p: RoutePoint, transit: float) -> None:
+    w = p.waypoint
+    if p.role == "entry":
+        assert p.leg is not None
+        b.gimbal(p.leg.gimbal_pitch_deg)
+        b.set_speed(transit)
+        b.nav(NAV_WAYPOINT, w.lat_deg, w.lon_deg, w.alt_rel_m, 0.0, 0.0, 0.0, _heading(w.heading_deg))
+        b.set_speed(p.leg.speed_m_s)
+        _start_capture(b, p.leg)
+    elif p.role == "exit":
+        assert p.leg is not None
+        b.nav(NAV_WAYPOINT, w.lat_deg, w.lon_deg, w.alt_rel_m, 0.0, 0.0, 0.0, _heading(w.heading_deg))
+        _stop_capture(b, p.leg)
+    else:
+        b.set_speed(w.speed_m_s)
+        b.nav(NAV_WAYPOINT, w.lat_deg, w.lon_deg, w.alt_rel_m, 0.0, 0.0, 0.0, _heading(w.heading_deg))
+
+
+def mission_items(mission: Mission, sortie: int, firmware: str = "px4") -> list[MissionItem]:
+    """The MAVLink mission of one sortie: take-off, legs with camera triggers, detours, RTL.
+
+    For ArduPilot, item 0 is the home position (ArduPilot stores seq 0 as home); PX4 starts at the take-off.
+    """
+    if firmware not in FIRMWARES:
+        raise MissionFormatError(f"firmware must be one of {', '.join(FIRMWARES)}, got {firmware!r}")
+    route = sortie_route(mission, sortie)
+    b = _Builder(firmware)
+    home = mission.home
+    if firmware == "ardupilot":
+        b.add(NAV_WAYPOINT, FRAME_GLOBAL, (), _e7(home.lat_deg), _e7(home.lon_deg), home.alt_amsl_m)
+    first = route[0].waypoint
+    b.nav(NAV_TAKEOFF, home.lat_deg, home.lon_deg, first.alt_rel_m, 0.0, 0.0, 0.0, _heading(first.heading_deg))
+    transit = transit_speed_m_s(mission)
+    for p in route:
+        _point(b, p, transit)
+    b.set_speed(transit)
+    b.do(NAV_RETURN_TO_LAUNCH)
+    return b.items

@@ -1,0 +1,240 @@
+"""The ``pymavlink`` backend: MAVLink's mission protocol (MISSION_COUNT → MISSION_REQUEST_INT →
+MISSION_ITEM_INT → MISSION_ACK) with fast retransmission, so a lossy link still finishes quickly.
+
+The vehicle drives an upload, re-requesting on its own timer (0.25–1.5 s in PX4/MAVSDK); waiting for
+that makes a 10 %-loss upload of 1,000 items take minutes. So when no new request arrives within a few
+round-trip times we resend the requested item *and* the one after it. PX4 and MAVSDK silently ignore an
+item whose seq is not the one they wait for (PX4 ``handle_mission_item_both``); ArduPilot answers it
+with MAV_MISSION_INVALID_SEQUENCE, which we ignore during a transfer. Both MISSION_REQUEST and
+MISSION_REQUEST_INT are answered with MISSION_ITEM_INT (mavlink/mavlink#1389: a GCS answers the old
+request with the _INT item).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from collections.abc import Sequence
+from contextlib import contextmanager
+from typing import Any, Iterator
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+from ofs_mission.adapters.mavlink import ack  # noqa: E402
+from ofs_mission.adapters.mavlink.items import MissionItem  # noqa: E402
+from ofs_mission.adapters.mavlink.transport import ProgressFn  # noqa: E402
+from ofs_mission.errors import LinkError  # noqa: E402
+
+log = logging.getLogger(__name__)
+MAV = mavutil.mavlink
+GCS_SYSTEM, GCS_COMPONENT = 255, MAV.MAV_COMP_ID_MISSIONPLANNER
+MISSION = MAV.MAV_MISSION_TYPE_MISSION
+MIN_GAP_S, MAX_GAP_S = 0.02, 0.5
+
+
+class Link:
+    """One open MAVLink connection to one vehicle, with our own 1 Hz heartbeat."""
+
+    def __init__(self, connection: str, timeout_s: float) -> None:
+        self.timeout_s = timeout_s
+        try:
+            self.conn = mavutil.mavlink_connection(connection, source_system=GCS_SYSTEM,
+                                                   source_component=GCS_COMPONENT, autoreconnect=False)
+        except Exception as exc:  # pymavlink raises bare OSError/SerialException/ValueError
+            raise LinkError(f"cannot open MAVLink connection {connection!r}: {exc}") from None
+        self.connection = connection
+        self.target = (0, 0)
+        self.srtt = 0.01
+        self._last_hb = 0.0
+
+    def close(self) -> None:
+        self.conn.close()
+
+    def heartbeat(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if force or now - self._last_hb >= 1.0:
+            self.conn.mav.heartbeat_send(MAV.MAV_TYPE_GCS, MAV.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            self._last_hb = now
+
+    def wait_vehicle(self) -> None:
+        """Wait for an autopilot's HEARTBEAT and target it."""
+        deadline = time.monotonic() + self.timeout_s
+        self.heartbeat(force=True)
+        while time.monotonic() < deadline:
+            self.heartbeat()
+            m = self.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
+            if m is not None and m.get_srcSystem() != GCS_SYSTEM and m.autopilot != MAV.MAV_AUTOPILOT_INVALID \
+                    and m.type != MAV.MAV_TYPE_GCS:
+                self.target = (m.get_srcSystem(), m.get_srcComponent())
+                return
+        raise LinkError(f"no vehicle heartbeat on {self.connection} within {self.timeout_s:g} s")
+
+    def send(self, msg: Any) -> None:
+        self.conn.mav.send(msg)
+
+    def recv(self, types: Sequence[str], timeout: float) -> Any | None:
+        """The next message of ``types`` from the target addressed to us, or None after ``timeout``."""
+        deadline = time.monotonic() + timeout
+        while True:
+            self.heartbeat()
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            m = self.conn.recv_match(type=list(types), blocking=True, timeout=min(left, 0.5))
+            if m is None or m.get_srcSystem() != self.target[0]:
+                continue
+            if getattr(m, "target_system", GCS_SYSTEM) not in (0, GCS_SYSTEM):
+                continue
+            if getattr(m, "mission_type", MISSION) != MISSION:
+                continue
+            return m
+
+    def gap(self) -> float:
+        """How long to wait for an answer before retransmitting: a few smoothed round trips."""
+        return min(MAX_GAP_S, max(MIN_GAP_S, 4.0 * self.srtt))
+
+    def sample_rtt(self, seconds: float) -> None:
+        self.srtt = 0.875 * self.srtt + 0.125 * seconds
+
+    def item_msg(self, it: MissionItem) -> Any:
+        return MAV.MAVLink_mission_item_int_message(
+            self.target[0], self.target[1], it.seq, it.frame, it.command, it.current, it.autocontinue,
+            it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, it.mission_type)
+
+
+def _from_msg(m: Any) -> MissionItem:
+    return MissionItem(seq=m.seq, frame=m.frame, command=m.command, current=m.current, autocontinue=m.autocontinue,
+                       param1=m.param1, param2=m.param2, param3=m.param3, param4=m.param4, x=m.x, y=m.y, z=m.z,
+                       mission_type=getattr(m, "mission_type", 0))
+
+
+class _Upload:
+    """State of one upload: which item the vehicle asked for last, and what we resent."""
+
+    def __init__(self, link: Link, items: Sequence[MissionItem], progress: ProgressFn | None) -> None:
+        self.link, self.progress = link, progress
+        self.msgs = [link.item_msg(it) for it in items]
+        self.n = len(items)
+        self.last_req = -1  # highest seq requested so far
+        self.sent_at: dict[int, float] = {}
+        self.resent = 0
+        self.last_heard = time.monotonic()
+
+    def send_item(self, seq: int) -> None:
+        self.link.send(self.msgs[seq])
+        self.sent_at.setdefault(seq, time.monotonic())
+
+    def on_request(self, seq: int) -> None:
+        if seq >= self.n:
+            return
+        if seq > self.last_req:
+            if seq - 1 in self.sent_at:
+                self.link.sample_rtt(time.monotonic() - self.sent_at[seq - 1])
+            self.last_req = seq
+            if self.progress:
+                self.progress("upload", seq, self.n)
+        else:
+            self.resent += 1
+        self.send_item(seq)
+
+    def nudge(self) -> None:
+        """Nothing heard for a few round trips: resend what the vehicle may have missed."""
+        if self.last_req < 0:
+            self.link.send(MAV.MAVLink_mission_count_message(*self.link.target, self.n, MISSION))
+            self.resent += 1
+            return
+        for seq in (self.last_req, self.last_req + 1):
+            if seq < self.n:
+                self.send_item(seq)
+                self.resent += 1
+
+    def run(self) -> int:
+        link = self.link
+        link.send(MAV.MAVLink_mission_count_message(*link.target, self.n, MISSION))
+        while True:
+            m = link.recv(("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"), link.gap())
+            now = time.monotonic()
+            if m is None:
+                if now - self.last_heard > link.timeout_s:
+                    raise LinkError(f"the vehicle stopped answering during the upload (item {max(self.last_req, 0)}"
+                                    f" of {self.n}, silent for {link.timeout_s:g} s)")
+                self.nudge()
+                continue
+            self.last_heard = now
+            if m.get_type() != "MISSION_ACK":
+                self.on_request(m.seq)
+            elif m.type == ack.ACCEPTED and self.last_req >= self.n - 2 and self.n - 1 in self.sent_at:
+                if self.progress:
+                    self.progress("upload", self.n, self.n)
+                return self.resent
+            elif m.type not in (ack.ACCEPTED, ack.INVALID_SEQUENCE):
+                raise ack.rejected(m.type, f"mission upload of {self.n} items")
+
+
+class Session:
+    """The pymavlink backend's transfers over one open link."""
+
+    def __init__(self, link: Link) -> None:
+        self.link = link
+
+    def upload(self, items: Sequence[MissionItem], progress: ProgressFn | None = None) -> int:
+        """Send ``items``; the number of retransmitted messages."""
+        return _Upload(self.link, items, progress).run()
+
+    def download(self, progress: ProgressFn | None = None) -> tuple[list[MissionItem], int]:
+        """Read the vehicle's mission item by item; (items, retransmissions)."""
+        link, resent = self.link, 0
+        count_msg = MAV.MAVLink_mission_request_list_message(*link.target, MISSION)
+        reply = self._exchange(count_msg, ("MISSION_COUNT",), lambda m: True, "mission count")
+        count, resent = reply[0].count, reply[1]
+        items: list[MissionItem] = []
+        for seq in range(count):
+            req = MAV.MAVLink_mission_request_int_message(*link.target, seq, MISSION)
+            m, n = self._exchange(req, ("MISSION_ITEM_INT",), lambda m, s=seq: m.seq == s, f"item {seq}/{count}")
+            items.append(_from_msg(m))
+            resent += n
+            if progress:
+                progress("verify", seq + 1, count)
+        link.send(MAV.MAVLink_mission_ack_message(*link.target, ack.ACCEPTED, MISSION))
+        return items, resent
+
+    def clear(self) -> None:
+        """MISSION_CLEAR_ALL, until the vehicle acknowledges it."""
+        msg = MAV.MAVLink_mission_clear_all_message(*self.link.target, MISSION)
+        m, _ = self._exchange(msg, ("MISSION_ACK",), lambda m: True, "mission clear")
+        if m.type != ack.ACCEPTED:
+            raise ack.rejected(m.type, "mission clear")
+
+    def _exchange(self, msg: Any, types: tuple[str, ...], match: Any, what: str) -> tuple[Any, int]:
+        """Send ``msg`` until an answer of ``types`` that ``match``es arrives; (answer, resends)."""
+        link, resent = self.link, 0
+        t_send = t_start = time.monotonic()
+        link.send(msg)
+        while True:
+            m = link.recv((*types, "MISSION_ACK"), link.gap())
+            now = time.monotonic()
+            if m is not None and m.get_type() in types and match(m):
+                link.sample_rtt(now - t_send)
+                return m, resent
+            if m is not None and m.get_type() == "MISSION_ACK" and m.type not in (ack.ACCEPTED, ack.INVALID_SEQUENCE):
+                raise ack.rejected(m.type, what)
+            if m is not None:
+                continue
+            if now - t_start > link.timeout_s:
+                raise LinkError(f"no answer from the vehicle for {what} within {link.timeout_s:g} s")
+            link.send(msg)
+            t_send = now
+            resent += 1
+
+
+@contextmanager
+def session(connection: str, *, timeout_s: float) -> Iterator[Session]:
+    """An open link to the vehicle on ``connection`` (waits for its heartbeat)."""
+    link = Link(connection, timeout_s)
+    try:
+        link.wait_vehicle()
+        yield Session(link)
+    finally:
+        link.close()

@@ -1,0 +1,1 @@
+"""The phone app simulator: downloads the mission, uploads frames in flight order, reports delivery."""

@@ -1,0 +1,97 @@
+"""``create_app(config) -> FastAPI``: wires storage, token, job runner, limits and the routes together."""
+
+from __future__ import annotations
+
+import logging
+import threading
+from contextlib import asynccontextmanager
+from typing import Any
+
+from fastapi import Depends, FastAPI, HTTPException, Request
+from fastapi.responses import JSONResponse
+
+from ofs_mission.errors import OfsError
+from ofs_mission.mission import Mission, load_mission
+from ofs_mission.service.auth import bearer_from_header, load_or_create_token, token_matches
+from ofs_mission.service.config import ServiceConfig
+from ofs_mission.service.jobs import JobRunner
+from ofs_mission.service.limits import BodyLimitMiddleware
+from ofs_mission.service.storage import Store
+
+log = logging.getLogger(__name__)
+API_VERSION = "v1"
+
+
+class ServiceState:
+    """Everything a request handler needs, created once per process."""
+
+    def __init__(self, config: ServiceConfig) -> None:
+        self.config = config
+        config.data_dir.mkdir(parents=True, exist_ok=True)
+        self.token, self.token_created = load_or_create_token(config.token_path)
+        self.store = Store(config.data_dir)
+        self.recovered = self.store.recover()
+        self.jobs = JobRunner(self.store, workers=config.job_workers)
+        self._missions: dict[str, Mission] = {}
+        self._lock = threading.Lock()
+
+    def mission(self, survey_id: str) -> Mission:
+        """The survey's mission (missions never change, so each is read once); 404 if unknown."""
+        with self._lock:
+            cached = self._missions.get(survey_id)
+        if cached is not None:
+            return cached
+        if self.store.survey_row(survey_id) is None:
+            raise HTTPException(404, f"no survey {survey_id!r}")
+        mission = load_mission(self.store.mission_path(survey_id))
+        with self._lock:
+            self._missions[survey_id] = mission
+        return mission
+
+
+def state_of(request: Request) -> ServiceState:
+    """The service state of the app handling ``request``."""
+    return request.app.state.ofs  # type: ignore[no-any-return]
+
+
+def require_token(request: Request) -> None:
+    """Dependency: a valid ``Authorization: Bearer`` token, compared in constant time, or 401."""
+    offered = bearer_from_header(request.headers.get("authorization"))
+    if not token_matches(state_of(request).token, offered):
+        raise HTTPException(401, "missing or wrong bearer token", headers={"WWW-Authenticate": "Bearer"})
+
+
+def create_app(config: ServiceConfig) -> FastAPI:
+    """The service application for ``config``; opening it recovers from any earlier crash."""
+    from ofs_mission.service import routes_captures, routes_surveys, status_page
+
+    state = ServiceState(config)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):  # type: ignore[no-untyped-def]
+        yield
+        state.jobs.shutdown()
+        state.store.close()
+
+    app = FastAPI(title="OpenFlyScan workstation", version="1", lifespan=lifespan,
+                  description="Missions down, frames up during flight, coverage feedback back.")
+    app.state.ofs = state
+    secured = [Depends(require_token)]
+    app.include_router(routes_surveys.router, prefix=f"/{API_VERSION}", dependencies=secured)
+    app.include_router(routes_captures.router, prefix=f"/{API_VERSION}", dependencies=secured)
+    app.include_router(status_page.router)
+
+    @app.get(f"/{API_VERSION}/health", tags=["service"])
+    def health() -> dict[str, Any]:
+        """Liveness probe; the only route that needs no token."""
+        return {"status": "ok", "api": API_VERSION}
+
+    @app.exception_handler(OfsError)
+    async def ofs_error(request: Request, exc: OfsError) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=422)
+
+    def limit_for(path: str) -> int:
+        return config.max_upload_bytes if path.endswith("/captures") else config.max_json_bytes
+
+    app.add_middleware(BodyLimitMiddleware, limit_for=limit_for)
+    return app

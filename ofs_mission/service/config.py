@@ -1,0 +1,36 @@
+"""Service settings: where the data lives and how much a client may send."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+MIB = 1024 * 1024
+IMAGE_TYPES = {"image/jpeg": ".jpg", "image/png": ".png"}
+IMAGE_MAGIC = {"image/jpeg": (b"\xff\xd8\xff",), "image/png": (b"\x89PNG\r\n\x1a\n",)}
+
+
+@dataclass(frozen=True, kw_only=True)
+class ServiceConfig:
+    """Data directory and request limits of one service instance."""
+
+    data_dir: Path
+    max_upload_bytes: int = 32 * MIB  # one frame plus its metadata
+    max_json_bytes: int = 4 * MIB  # survey requests (GeoJSON areas) and job parameters
+    max_metadata_bytes: int = 64 * 1024
+    job_workers: int = 1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "data_dir", Path(self.data_dir))
+
+    @property
+    def db_path(self) -> Path:
+        return self.data_dir / "ofs.db"
+
+    @property
+    def token_path(self) -> Path:
+        return self.data_dir / "token"
+
+    @property
+    def surveys_dir(self) -> Path:
+        return self.data_dir / "surveys"

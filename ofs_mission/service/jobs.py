@@ -1,0 +1,87 @@
+"""Background assessment jobs: a name registry of job kinds and a small thread-pool runner.
+
+A job kind is a function ``(JobContext) -> dict`` (a JSON-ready result). Adding the quality
+assessment later is one line in ``JOB_KINDS``: ``"quality": quality_job``.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+from ofs_mission.captures import CaptureRecord
+from ofs_mission.errors import OfsError
+from ofs_mission.mission import Mission, load_mission
+from ofs_mission.service.storage import Store
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class JobContext:
+    """What a job sees: the survey's mission, the captures received so far, its parameters."""
+
+    survey_id: str
+    mission: Mission
+    records: tuple[CaptureRecord, ...]
+    params: dict[str, Any]
+    store: Store
+
+
+JobFunction = Callable[[JobContext], dict[str, Any]]
+
+
+def _coverage(ctx: JobContext) -> dict[str, Any]:
+    from ofs_mission.service.coverage import coverage_job
+
+    return coverage_job(ctx)
+
+
+# name → job function; the quality assessment becomes one more line here.
+JOB_KINDS: dict[str, JobFunction] = {
+    "coverage": _coverage,
+}
+
+
+class JobRunner:
+    """Runs queued jobs in worker threads and records their state and result in the store."""
+
+    def __init__(self, store: Store, workers: int = 1, kinds: dict[str, JobFunction] | None = None) -> None:
+        self.store = store
+        self.kinds = JOB_KINDS if kinds is None else kinds
+        self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="ofs-job")
+
+    def submit(self, survey_id: str, kind: str, params: dict[str, Any]) -> str:
+        """Queue a job and return its id; unknown kinds raise ``KeyError``."""
+        if kind not in self.kinds:
+            raise KeyError(kind)
+        job_id = self.store.add_job(survey_id, kind, params)
+        self._pool.submit(self._run, job_id, survey_id, kind, params)
+        return job_id
+
+    def _run(self, job_id: str, survey_id: str, kind: str, params: dict[str, Any]) -> None:
+        self.store.set_job(job_id, "running")
+        try:
+            ctx = JobContext(survey_id=survey_id, mission=load_mission(self.store.mission_path(survey_id)),
+                             records=received_records(self.store, survey_id), params=params, store=self.store)
+            result = self.kinds[kind](ctx)
+        except OfsError as exc:
+            self.store.set_job(job_id, "failed", error=str(exc))
+        except Exception as exc:  # a job bug must not kill the worker; the operator sees the message
+            log.exception("job %s (%s) failed", job_id, kind)
+            self.store.set_job(job_id, "failed", error=f"{type(exc).__name__}: {exc}")
+        else:
+            self.store.set_job(job_id, "done", result=result)
+
+    def shutdown(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
+
+
+def received_records(store: Store, survey_id: str) -> tuple[CaptureRecord, ...]:
+    """The capture records committed so far, in arrival order."""
+    from ofs_mission.service.records import record_from_dict
+
+    return tuple(record_from_dict(c.metadata) for c in store.list_captures(survey_id))

@@ -1,0 +1,56 @@
+"""Flight-time model known answers and the battery split."""
+
+import math
+from dataclasses import replace
+
+import pytest
+
+from ofs_mission.flight_time import FlightModel
+from ofs_mission.geo.area import load_area
+from ofs_mission.geo.camera import load_camera
+from ofs_mission.settings import PlanSettings
+from ofs_mission.survey import plan_survey
+
+MODEL = FlightModel(accel_m_s2=2.0, yaw_rate_deg_s=60.0, climb_rate_m_s=4.0, descent_rate_m_s=2.0, transit_speed_m_s=10.0)
+
+
+def test_segment_time_trapezoid_and_triangle():
+    assert MODEL.segment_time_s(100.0, 10.0) == pytest.approx(100 / 10 + 10 / 2)  # reaches 10 m/s
+    assert MODEL.segment_time_s(10.0, 10.0) == pytest.approx(2 * math.sqrt(10 / 2))  # never reaches it
+    assert MODEL.turn_time_s(350.0, 20.0) == pytest.approx(30.0 / 60.0)  # the short way round
+    assert MODEL.climb_time_s(80.0) == 20.0 and MODEL.descent_time_s(80.0) == 40.0
+
+
+def test_each_sortie_fits_the_battery_and_resumes_where_the_last_stopped(survey_mission):
+    cam, reserve = survey_mission.camera, survey_mission.settings.reserve
+    legs_seen = []
+    for i, sortie in enumerate(survey_mission.sorties):
+        assert sortie.flight_time_s <= cam.flight_time_s * (1 - reserve) + 1e-6
+        assert sortie.battery_fraction == pytest.approx(sortie.flight_time_s / cam.flight_time_s, rel=1e-5)
+        legs_seen += list(sortie.leg_indices)
+        if i + 1 < len(survey_mission.sorties):
+            assert sortie.resume_leg == survey_mission.sorties[i + 1].leg_indices[0]
+        else:
+            assert sortie.resume_leg is None
+    assert legs_seen == list(range(len(survey_mission.legs)))
+    assert sum(s.image_count for s in survey_mission.sorties) == survey_mission.summary.image_count
+
+
+def test_sortie_time_adds_up_from_its_parts(block_geojson):
+    cam = load_camera("generic")
+    m = plan_survey(load_area(block_geojson), cam, PlanSettings(directions=("nadir",), grid_angle_deg=0.0))
+    legs = m.sortie_legs(0)
+    cruise = sum(MODEL.__class__.from_camera(cam).segment_time_s(leg.length_m, leg.speed_m_s) for leg in legs)
+    sortie = m.sorties[0]
+    assert sortie.flight_time_s > cruise + 80 / cam.climb_rate_m_s + 80 / cam.descent_rate_m_s
+    assert sortie.flight_time_s < 1.6 * (cruise + 80 / cam.climb_rate_m_s + 80 / cam.descent_rate_m_s)
+
+
+def test_a_strip_longer_than_a_battery_is_split_without_losing_photos(block_geojson):
+    cam = replace(load_camera("generic"), flight_time_s=150.0)
+    settings = PlanSettings(directions=("nadir",), grid_angle_deg=0.0, reserve=0.1, capture_mode="distance")
+    m = plan_survey(load_area(block_geojson), cam, settings)
+    roomy = plan_survey(load_area(block_geojson), replace(cam, flight_time_s=3600.0), settings)
+    assert len(m.sorties) > len(roomy.sorties) and len(m.legs) > len(roomy.legs)
+    assert m.summary.image_count == roomy.summary.image_count
+    assert all(s.flight_time_s <= 135.0 + 1e-6 for s in m.sorties)
