@@ -95,7 +95,7 @@ class DirectionSummary:
     strip_spacing_m: float
     photo_spacing_m: float
     speed_m_s: float
-    speed_limit_reason: str  # "user" | "max_speed" | "capture_interval"
+    speed_limit_reason: str  # "user" | "max_speed" | "capture_interval" | "whole_second_interval"
     gsd_cm_px: float
     footprint_m: tuple[float, float]  # (across track, along track) chords through the image centre
     strip_count: int

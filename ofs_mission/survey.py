@@ -68,7 +68,8 @@ def plan_direction(
         raise PlanningError(f"{direction}: overlaps leave no spacing between photos or strips")
     speed, reason = choose_speed(camera, layout.photo_spacing_m, settings.speed_m_s)
     if interval_mode:  # DJI timed shots take whole seconds: slow down so v·T stays s_photo
-        speed = layout.photo_spacing_m / math.ceil(layout.photo_spacing_m / speed - 1e-9)
+        rounded = layout.photo_spacing_m / math.ceil(layout.photo_spacing_m / speed - 1e-9)
+        speed, reason = (rounded, "whole_second_interval") if rounded < speed - 1e-9 else (speed, reason)
     lines = layout_strips(area.polygon_local, layout, fp, no_fly)
     strips = boustrophedon(lines, start_xy)
     legs = [

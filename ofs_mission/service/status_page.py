@@ -1,0 +1,133 @@
+"""The operator's status page at ``/``: area, strips, captures received and gaps as inline SVG.
+
+No map tiles and no JavaScript (there is no internet in the field): the page is drawn on the server
+in the survey's local metric frame and refreshes itself every few seconds. The browser authenticates
+once with ``/?token=…`` (the URL ``ofs serve`` prints); the token then lives in an HttpOnly cookie.
+"""
+
+from __future__ import annotations
+
+import html
+from typing import Any
+
+import numpy as np
+from fastapi import APIRouter, Request
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from shapely.geometry import shape
+
+from ofs_mission.service.app import state_of
+from ofs_mission.service.auth import COOKIE_NAME, bearer_from_header, token_matches
+
+router = APIRouter(include_in_schema=False)
+COLOURS = {"nadir": "#1f77b4", "N": "#2ca02c", "E": "#ff7f0e", "S": "#9467bd", "W": "#8c564b"}
+SIZE_PX = 640
+REFRESH_S = 5
+
+
+@router.get("/", response_class=HTMLResponse)
+def status(request: Request, token: str | None = None, survey: str | None = None) -> Response:
+    """The status page; 401 without the token (query once, then cookie)."""
+    state = state_of(request)
+    if token is not None and token_matches(state.token, token):
+        target = f"/?survey={html.escape(survey)}" if survey else "/"
+        reply = RedirectResponse(target, status_code=303)
+        reply.set_cookie(COOKIE_NAME, token, httponly=True, samesite="strict")
+        return reply
+    offered = request.cookies.get(COOKIE_NAME) or bearer_from_header(request.headers.get("authorization"))
+    if not token_matches(state.token, offered):
+        body = "<h1>401</h1><p>Open the URL that <code>ofs serve</code> printed (<code>/?token=…</code>).</p>"
+        return HTMLResponse(_page("OpenFlyScan", body, refresh=False), status_code=401)
+    surveys = state.store.list_surveys()
+    chosen = next((s for s in surveys if s["id"] == survey), surveys[-1] if surveys else None)
+    return HTMLResponse(_page("OpenFlyScan workstation", _body(request, surveys, chosen)))
+
+
+def _body(request: Request, surveys: list[dict[str, Any]], chosen: dict[str, Any] | None) -> str:
+    from ofs_mission.service.routes_surveys import progress_view
+
+    items = "".join(f'<li><a href="/?survey={s["id"]}">{html.escape(s["name"])}</a> · {s["id"]} · '
+                    f'{s["capture_count"]} captures</li>' for s in surveys)
+    parts = [f"<ul id='surveys'>{items or '<li>no survey yet</li>'}</ul>"]
+    if chosen is None:
+        return "".join(parts)
+    state = state_of(request)
+    mission = state.mission(chosen["id"])
+    captures = state.store.list_captures(chosen["id"])
+    job = state.store.latest_job(chosen["id"], "coverage")
+    report = job["result"] if job else None
+    prog = progress_view(mission, captures)
+    parts.append(f"<h2>{html.escape(chosen['name'])} <small>{chosen['id']}</small></h2>")
+    parts.append(f"<p id='received'>Received captures: <b id='received-count'>{len(captures)}</b> of "
+                 f"{prog['planned_images']} planned</p>")
+    parts.append(_svg(mission, captures, report))
+    rows = "".join(f"<tr><td>{s['index']}</td><td>{s['received_images']} / {s['planned_images']}</td>"
+                   f"<td>{s['legs_complete']} / {s['legs_total']}</td></tr>" for s in prog["sorties"])
+    parts.append(f"<table><tr><th>sortie</th><th>images</th><th>strips complete</th></tr>{rows}</table>")
+    parts.append(_coverage_table(report))
+    return "".join(parts)
+
+
+def _coverage_table(report: dict[str, Any] | None) -> str:
+    if not report:
+        return "<p id='coverage'>No coverage assessment yet.</p>"
+    rows = "".join(
+        f"<tr><td>{html.escape(d)}</td><td>{v['received_images']} / {v['planned_images']}</td>"
+        f"<td>{_fmt(v['front_overlap']['min'])} (plan {v['planned_front_overlap']:.2f})</td>"
+        f"<td>{_fmt(v['side_overlap']['min'])} (plan {v['planned_side_overlap']:.2f})</td>"
+        f"<td>{v['gap_area_m2']:.0f}</td></tr>" for d, v in report["directions"].items())
+    return (f"<p id='coverage'>Coverage: <b id='gap-count'>{report['gap_count']}</b> gap(s), "
+            f"{report['gap_area_m2']:.0f} m² (from {report['received_images']} images)</p>"
+            "<table><tr><th>direction</th><th>images</th><th>min front overlap</th><th>min side overlap</th>"
+            f"<th>gap m²</th></tr>{rows}</table>")
+
+
+def _svg(mission: Any, captures: list[Any], report: dict[str, Any] | None) -> str:
+    """Area, strips, received positions and gaps, drawn north-up in the local frame."""
+    frame = mission.frame
+    area = shape(mission.area)
+    outline = np.asarray(area.convex_hull.exterior.coords) if area.geom_type != "Point" else np.zeros((1, 2))
+    xy = frame.to_local_array(outline)
+    lo, hi = xy.min(axis=0) - 60.0, xy.max(axis=0) + 60.0
+    scale = SIZE_PX / float(max(hi - lo))
+
+    def pts(lonlat: np.ndarray) -> str:
+        p = frame.to_local_array(np.asarray(lonlat, dtype=float).reshape(-1, 2))
+        return " ".join(f"{(x - lo[0]) * scale:.1f},{(hi[1] - y) * scale:.1f}" for x, y in p)
+
+    out = [f"<svg id='map' xmlns='http://www.w3.org/2000/svg' width='{SIZE_PX}' height='{SIZE_PX}' "
+           f"style='background:#f4f1ea'>"]
+    for poly in getattr(area, "geoms", [area]):
+        out.append(f"<polygon class='area' points='{pts(np.asarray(poly.exterior.coords))}' "
+                   "fill='#d9e8c8' stroke='#4a7' stroke-width='2'/>")
+        for ring in poly.interiors:
+            out.append(f"<polygon class='hole' points='{pts(np.asarray(ring.coords))}' fill='#f4f1ea' stroke='#a44'/>")
+    for leg in mission.legs:
+        line = [[w.lon_deg, w.lat_deg] for w in leg.waypoints]
+        out.append(f"<polyline class='strip' points='{pts(line)}' fill='none' stroke-opacity='0.5' "
+                   f"stroke='{COLOURS.get(leg.direction, '#555')}'/>")
+    for gap in (report or {}).get("gaps", {}).get("features", []):
+        for poly in getattr(shape(gap["geometry"]), "geoms", [shape(gap["geometry"])]):
+            out.append(f"<polygon class='gap' points='{pts(np.asarray(poly.exterior.coords))}' "
+                       "fill='#e33' fill-opacity='0.45' stroke='#c00'/>")
+    if captures:
+        lonlat = np.array([[c.metadata["lon_deg"], c.metadata["lat_deg"]] for c in captures])
+        for c, p in zip(captures, pts(lonlat).split(" ")):
+            x, y = p.split(",")
+            colour = COLOURS.get(mission.legs[c.leg].direction, "#555") if c.leg < len(mission.legs) else "#555"
+            out.append(f"<circle class='capture' cx='{x}' cy='{y}' r='2.5' fill='{colour}'/>")
+    hx, hy = pts(np.array([[mission.home.lon_deg, mission.home.lat_deg]])).split(",")
+    out.append(f"<rect class='home' x='{float(hx) - 5}' y='{float(hy) - 5}' width='10' height='10' fill='#000'/>")
+    out.append(f"<text x='8' y='{SIZE_PX - 8}' font-size='12'>N ↑ · {100 * scale:.0f} px = 100 m</text></svg>")
+    return "".join(out)
+
+
+def _fmt(value: float | None) -> str:
+    return "–" if value is None else f"{value:.2f}"
+
+
+def _page(title: str, body: str, refresh: bool = True) -> str:
+    meta = f"<meta http-equiv='refresh' content='{REFRESH_S}'>" if refresh else ""
+    return (f"<!doctype html><html><head><meta charset='utf-8'>{meta}<title>{html.escape(title)}</title>"
+            "<style>body{font-family:sans-serif;margin:1.5em}table{border-collapse:collapse;margin:1em 0}"
+            "td,th{border:1px solid #bbb;padding:2px 8px}</style></head>"
+            f"<body><h1>{html.escape(title)}</h1>{body}</body></html>")
