@@ -28,7 +28,9 @@ if TYPE_CHECKING:
 COORD_DECIMALS = 9  # 1e-9° ≈ 0.1 mm
 
 
-def to_waypoint(frame: LocalFrame, xy: np.ndarray, alt_m: float, speed: float, heading: float, pitch: float) -> Waypoint:
+def to_waypoint(
+    frame: LocalFrame, xy: np.ndarray, alt_m: float, speed: float, heading: float, pitch: float
+) -> Waypoint:
     lon, lat = frame.to_wgs84(float(xy[0]), float(xy[1]))
     return Waypoint(
         lat_deg=round(float(lat), COORD_DECIMALS), lon_deg=round(float(lon), COORD_DECIMALS),
@@ -68,16 +70,14 @@ def build_mission(
         first = len(legs)
         for plan in sp.legs:
             legs.append(to_leg(frame, len(legs), plan, alt, spacing[plan.direction], interval_mode))
-        transit = settings.transit_speed_m_s or camera.max_speed_m_s
-
-        def detour(points: list[np.ndarray], heading: float = 0.0) -> tuple[Waypoint, ...]:
-            return tuple(to_waypoint(frame, p, alt, transit, heading, settings.nadir_pitch_deg) for p in points)
-
         out_sorties.append(Sortie(
             index=s_idx,
             leg_indices=tuple(range(first, len(legs))),
-            approach_paths=tuple(detour(a, lp.heading_deg) for a, lp in zip(sp.approaches, sp.legs, strict=True)),
-            return_path=detour(sp.return_path),
+            approach_paths=tuple(
+                _detour(frame, a, settings, camera, lp.heading_deg)
+                for a, lp in zip(sp.approaches, sp.legs, strict=True)
+            ),
+            return_path=_detour(frame, sp.return_path, settings, camera, 0.0),
             image_count=sum(len(lp.photos_xy) for lp in sp.legs),
             path_length_m=round(sp.path_length_m, 3),
             flight_time_s=round(sp.flight_time_s, 3),
@@ -96,6 +96,13 @@ def build_mission(
         home=home, frame=frame, area=area.to_geojson(), camera=camera, settings=settings,
         legs=tuple(legs), sorties=tuple(out_sorties), summary=summary,
     )
+
+
+def _detour(frame: LocalFrame, points: list[np.ndarray], settings: PlanSettings, camera: Camera,
+            heading: float) -> tuple[Waypoint, ...]:
+    """Transit waypoints (no photos) at survey altitude and transit speed."""
+    speed = settings.transit_speed_m_s or camera.max_speed_m_s
+    return tuple(to_waypoint(frame, p, settings.altitude_m, speed, heading, settings.nadir_pitch_deg) for p in points)
 
 
 def _direction_summary(plan: DirectionPlan, legs: list[Leg]) -> DirectionSummary:

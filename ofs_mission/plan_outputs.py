@@ -7,7 +7,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from ofs_mission.fileio import atomic_write_bytes, atomic_write_text
+from ofs_mission.fileio import atomic_write_bytes
 from ofs_mission.mission import Mission
 from ofs_mission.mission_geojson import mission_to_geojson
 from ofs_mission.mission_plot import render_mission_png

@@ -37,7 +37,8 @@ class PlanSettings:
         for d in self.directions:
             direction_azimuth(d)
         _check(len(set(self.directions)) == len(self.directions), "view directions repeat")
-        _check(-90.0 <= self.oblique_pitch_deg < 0.0, f"oblique pitch must be in [-90, 0), got {self.oblique_pitch_deg}")
+        pitch = self.oblique_pitch_deg
+        _check(-90.0 <= pitch < 0.0, f"oblique pitch must be in [-90, 0), got {pitch}")
         _check(0.0 <= self.reserve < 0.9, f"reserve must be in [0, 0.9), got {self.reserve}")
         _check(self.keepout_m >= 0, "keep-out buffer must be ≥ 0 m")
         if self.speed_m_s is not None:

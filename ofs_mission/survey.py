@@ -61,7 +61,7 @@ def plan_direction(
     look = direction_azimuth(direction)
     nadir = look is None
     pitch = settings.nadir_pitch_deg if nadir else settings.oblique_pitch_deg
-    look_az = grid_angle_deg if nadir else float(look)
+    look_az = grid_angle_deg if look is None else float(look)
     fp = compute_footprint(camera, settings.altitude_m, pitch, look_az)
     layout = strip_layout(fp, grid_angle_deg, settings.front_overlap, settings.side_overlap)
     if layout.photo_spacing_m <= 0.05 or layout.strip_spacing_m <= 0.05:

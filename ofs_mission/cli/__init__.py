@@ -18,6 +18,8 @@ from ofs_mission.errors import OfsError
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "plan": ("plan", "Plan a multidirectional oblique survey from a GeoJSON area."),
     "cameras": ("cameras", "List the built-in camera profiles."),
+    "serve": ("serve", "Run the field workstation service (API, uploads, status page)."),
+    "app-sim": ("app_sim", "Simulate the phone app: download a sortie, upload its frames, print feedback."),
 }
 
 

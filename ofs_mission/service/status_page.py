@@ -17,6 +17,7 @@ from shapely.geometry import shape
 
 from ofs_mission.service.app import state_of
 from ofs_mission.service.auth import COOKIE_NAME, bearer_from_header, token_matches
+from ofs_mission.service.storage import SERVER_ID
 
 router = APIRouter(include_in_schema=False)
 COLOURS = {"nadir": "#1f77b4", "N": "#2ca02c", "E": "#ff7f0e", "S": "#9467bd", "W": "#8c564b"}
@@ -29,7 +30,7 @@ def status(request: Request, token: str | None = None, survey: str | None = None
     """The status page; 401 without the token (query once, then cookie)."""
     state = state_of(request)
     if token is not None and token_matches(state.token, token):
-        target = f"/?survey={html.escape(survey)}" if survey else "/"
+        target = f"/?survey={survey}" if survey and SERVER_ID.match(survey) else "/"
         reply = RedirectResponse(target, status_code=303)
         reply.set_cookie(COOKIE_NAME, token, httponly=True, samesite="strict")
         return reply

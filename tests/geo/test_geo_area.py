@@ -3,6 +3,7 @@
 import json
 
 import pytest
+
 from ofs_mission.errors import InvalidAreaError
 from ofs_mission.geo.area import load_area
 

@@ -1,0 +1,67 @@
+"""``dryrun.png``: the planned path against the flown path, with photos taken and missed, over the area."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+from ofs_mission.mission import Mission
+from ofs_mission.sitl.dryrun_overlap import planned_path_local
+from ofs_mission.sitl.dryrun_report import DryRunReport
+from ofs_mission.sitl.flightlog import SortieFlight
+
+SORTIE_COLOURS = ("#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2", "#bcbd22")
+
+
+def render_dryrun_png(mission: Mission, flights: list[SortieFlight], report: DryRunReport) -> bytes:
+    """Render the dry-run map in the local metric frame and return PNG bytes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 9), dpi=110)
+    _area(ax, mission)
+    for k, flight in enumerate(flights):
+        colour = SORTIE_COLOURS[k % len(SORTIE_COLOURS)]
+        plan = planned_path_local(mission, flight.sortie_index)
+        ax.plot(plan[:, 0], plan[:, 1], color="black", lw=0.8, ls="--", alpha=0.6, zorder=2,
+                label="planned path" if k == 0 else None)
+        if flight.rows:
+            xy = mission.frame.to_local_array(np.array([[r.lon_deg, r.lat_deg] for r in flight.rows]))
+            ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.2, alpha=0.85, zorder=3,
+                    label=f"flown, sortie {flight.sortie_index + 1}")
+        taken = np.array([[s.x_m, s.y_m] for s in flight.taken]).reshape(-1, 2)
+        missed = np.array([[s.x_m, s.y_m] for s in flight.missed]).reshape(-1, 2)
+        ax.scatter(taken[:, 0], taken[:, 1], s=6, color=colour, edgecolor="none", zorder=4)
+        if len(missed):
+            ax.scatter(missed[:, 0], missed[:, 1], s=28, marker="x", color="red", zorder=5,
+                       label="missed photo" if not any(f.missed for f in flights[:k]) else None)
+    hx, hy = mission.frame.to_local(mission.home.lon_deg, mission.home.lat_deg)
+    ax.scatter([hx], [hy], marker="*", s=250, color="gold", edgecolor="black", zorder=6, label="home")
+    taken_n = sum(s.photos_taken for s in report.sorties)
+    missed_n = sum(s.photos_missed for s in report.sorties)
+    verdict = "OK" if report.ok else f"{len(report.problems)} problem(s)"
+    ax.set_title(f"dry run ({report.engine}): {taken_n} photos, {missed_n} missed · {verdict}")
+    ax.set_xlabel("east [m]")
+    ax.set_ylabel("north [m]")
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", bbox_inches="tight")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _area(ax, mission: Mission) -> None:  # type: ignore[no-untyped-def]
+    import shapely
+    from shapely.geometry import shape
+
+    area = shapely.transform(shape(mission.area), mission.frame.to_local_array)
+    for poly in getattr(area, "geoms", [area]):
+        ax.fill(*poly.exterior.xy, color="#e8e8e8", zorder=0)
+        ax.plot(*poly.exterior.xy, color="black", lw=1.5, zorder=1)
+        for hole in poly.interiors:
+            ax.fill(*hole.xy, color="white", hatch="//", edgecolor="#999", zorder=1)
