@@ -37,6 +37,8 @@ def transit_speed_m_s(mission: Mission) -> float:
 
 def sortie_route(mission: Mission, sortie: int) -> list[RoutePoint]:
     """The ordered points of sortie ``sortie`` (0-based), without take-off and landing."""
+    if sortie < 0:
+        raise MissionFormatError(f"sortie numbers start at 0, got {sortie}")
     legs = mission.sortie_legs(sortie)
     s = mission.sorties[sortie]
     points: list[RoutePoint] = []

@@ -70,30 +70,37 @@ def strip_layout(fp: Footprint, grid_angle_deg: float, front_overlap: float, sid
     )
 
 
-def inscribed_rectangle(a: np.ndarray, c: np.ndarray, centre: tuple[float, float], samples: int = 81):
+def inscribed_rectangle(a: np.ndarray, c: np.ndarray, centre: tuple[float, float], samples: int = 61):
     """Largest axis-aligned rectangle in the convex polygon (a, c) that contains ``centre`` (the optical axis).
 
-    Keeping the optical-axis point inside stops the rectangle drifting into the oblique far field.
-
     Along-track bounds at across position c are lo(c) convex / hi(c) concave, so a rectangle over
-    [c1, c2] spans [max(lo(c1), lo(c2)), min(hi(c1), hi(c2))]; search (c1, c2) on a grid.
+    [c1, c2] spans [max(lo(c1), lo(c2)), min(hi(c1), hi(c2))]: search (c1, c2) on a grid, then twice on
+    a finer grid around the best pair. Keeping the optical-axis point inside stops the rectangle
+    drifting into the oblique far field.
     """
     a_c, c_c = centre
-    grid = np.unique(np.concatenate([np.linspace(c.min(), c.max(), samples), c]))
-    lo, hi = _along_bounds(a, c, grid)
-    best, best_area = ((a_c, a_c), (c_c, c_c)), -1.0
-    for i in np.flatnonzero(grid <= c_c + 1e-9):
-        j = np.flatnonzero(grid >= max(c_c - 1e-9, grid[i] + 1e-12))
-        a_lo, a_hi = np.maximum(lo[i], lo[j]), np.minimum(hi[i], hi[j])
-        ok = (a_lo <= a_c + 1e-9) & (a_hi >= a_c - 1e-9) & (a_hi > a_lo)
-        area = np.where(ok, (a_hi - a_lo) * (grid[j] - grid[i]), -1.0)
-        if area.size and area.max() > best_area:
-            k = int(np.argmax(area))
-            best_area = float(area[k])
-            jj = j[k]
-            best = ((max(lo[i], lo[jj]), min(hi[i], hi[jj])), (grid[i], grid[jj]))
-    (a_lo, a_hi), (c_lo, c_hi) = best
-    return (float(a_lo), float(a_hi)), (float(c_lo), float(c_hi))
+    lows = np.unique(np.concatenate([np.linspace(c.min(), c_c, samples), c[c <= c_c]]))
+    highs = np.unique(np.concatenate([np.linspace(c_c, c.max(), samples), c[c >= c_c]]))
+    best = (c_c, c_c)
+    for _ in range(3):
+        best = _best_pair(a, c, a_c, lows, highs, best)
+        step_lo, step_hi = np.ptp(lows) / samples, np.ptp(highs) / samples
+        lows = np.clip(np.linspace(best[0] - step_lo, best[0] + step_lo, samples), c.min(), c_c)
+        highs = np.clip(np.linspace(best[1] - step_hi, best[1] + step_hi, samples), c_c, c.max())
+    (lo1, lo2), (hi1, hi2) = (_along_bounds(a, c, np.array(best)))
+    return (float(max(lo1, lo2)), float(min(hi1, hi2))), (float(best[0]), float(best[1]))
+
+
+def _best_pair(a, c, a_c, lows, highs, fallback):  # type: ignore[no-untyped-def]
+    """The (c1, c2) among the candidates giving the largest rectangle that contains the along position a_c."""
+    lo1, hi1 = _along_bounds(a, c, lows)
+    lo2, hi2 = _along_bounds(a, c, highs)
+    a_lo = np.maximum(lo1[:, None], lo2[None, :])
+    a_hi = np.minimum(hi1[:, None], hi2[None, :])
+    ok = (a_lo <= a_c + 1e-9) & (a_hi >= a_c - 1e-9) & (a_hi > a_lo)
+    area = np.where(ok, (a_hi - a_lo) * (highs[None, :] - lows[:, None]), -1.0)
+    i, j = np.unravel_index(int(np.argmax(area)), area.shape)
+    return (float(lows[i]), float(highs[j])) if area[i, j] > 0 else fallback
 
 
 def _along_bounds(a: np.ndarray, c: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -58,3 +58,13 @@ class ReacquisitionError(OfsError, ValueError):
 
 class MissionRejectedError(LinkError):
     """The vehicle answered a mission transfer with a MAV_MISSION_RESULT error (NO_SPACE, UNSUPPORTED, ...)."""
+
+
+class SitlError(OfsError, RuntimeError):
+    """A simulator dry run could not run: no PX4 build, ports in use, PX4 refused or exited."""
+
+
+class DryRunProblemError(OfsError, RuntimeError):
+    """A dry run flew but found something the operator must fix (missed photos, overlap, battery)."""
+
+    exit_code = 3

@@ -54,10 +54,11 @@ class FlightModel:
         return delta / self.yaw_rate_deg_s
 
     def climb_time_s(self, altitude_m: float) -> float:
-        return altitude_m / self.climb_rate_m_s
+        """Vertical climb from rest to rest at the climb rate (same trapezoid as a horizontal segment)."""
+        return self.segment_time_s(altitude_m, self.climb_rate_m_s)
 
     def descent_time_s(self, altitude_m: float) -> float:
-        return altitude_m / self.descent_rate_m_s
+        return self.segment_time_s(altitude_m, self.descent_rate_m_s)
 
 
 def polyline_length_m(points: list[np.ndarray]) -> float:

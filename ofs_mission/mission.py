@@ -73,8 +73,9 @@ class Sortie:
     image_count: int
     path_length_m: float
     flight_time_s: float
-    battery_fraction: float  # flight time / rated flight time
+    battery_fraction: float  # the larger of flight time / rated time and energy / battery energy
     resume_leg: int | None  # first leg of the next sortie (None for the last)
+    energy_wh: float = 0.0  # estimated battery energy (ofs_mission.power model); 0 = not estimated
 
 
 @dataclass(frozen=True, kw_only=True)

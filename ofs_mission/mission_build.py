@@ -81,8 +81,10 @@ def build_mission(
             image_count=sum(len(lp.photos_xy) for lp in sp.legs),
             path_length_m=round(sp.path_length_m, 3),
             flight_time_s=round(sp.flight_time_s, 3),
-            battery_fraction=round(sp.flight_time_s / camera.flight_time_s, 6),
+            battery_fraction=round(max(sp.flight_time_s / camera.flight_time_s,
+                                       sp.energy_j / 3600.0 / camera.battery_wh), 6),
             resume_leg=len(legs) if s_idx + 1 < len(sorties) else None,
+            energy_wh=round(sp.energy_j / 3600.0, 4),
         ))
     summary = MissionSummary(
         image_count=sum(leg.photo_count for leg in legs),

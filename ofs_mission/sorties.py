@@ -15,6 +15,7 @@ import numpy as np
 from ofs_mission.errors import PlanningError
 from ofs_mission.flight_time import GIMBAL_SETTLE_S, FlightModel, polyline_length_m
 from ofs_mission.geo.routing import NoFlyRouter
+from ofs_mission.power import PowerModel
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,19 @@ class SortiePlan:
     return_path: list[np.ndarray] = field(default_factory=list)
     flight_time_s: float = 0.0
     path_length_m: float = 0.0
+    energy_j: float = 0.0
+
+
+@dataclass(frozen=True)
+class Cost:
+    """Time, horizontal path length and energy of one piece of a sortie."""
+
+    time_s: float = 0.0
+    length_m: float = 0.0
+    energy_j: float = 0.0
+
+    def __add__(self, other: Cost) -> Cost:
+        return Cost(self.time_s + other.time_s, self.length_m + other.length_m, self.energy_j + other.energy_j)
 
 
 @dataclass
@@ -51,66 +65,84 @@ class _Packer:
     model: FlightModel
     router: NoFlyRouter
     budget_s: float
+    power: PowerModel | None
+    energy_budget_j: float
+
+    def _path(self, points: list[np.ndarray], speed: float) -> Cost:
+        t = self.model.path_time_s(points, speed)
+        e = 0.0
+        if self.power is not None:
+            e = sum(self.power.segment_energy_j(float(np.linalg.norm(b - a)), speed, self.model.accel_m_s2)
+                    for a, b in zip(points[:-1], points[1:], strict=True))
+        return Cost(t, polyline_length_m(points), e)
+
+    def _hover(self, seconds: float) -> Cost:
+        return Cost(seconds, 0.0, self.power.hover_energy_j(seconds) if self.power else 0.0)
+
+    def climb(self) -> Cost:
+        t = self.model.climb_time_s(self.altitude_m)
+        return Cost(t, 0.0, self.power.climb_energy_j(self.altitude_m, t) if self.power else 0.0)
 
     def leg_cost(self, pos: np.ndarray, heading: float | None, pitch: float | None, leg: LegPlan):
-        """(time, length, detour) to reach ``leg`` from ``pos`` and fly it."""
+        """Cost and detour to reach ``leg`` from ``pos`` and fly it."""
         detour = self.router.route(pos, leg.start_xy)
-        path = [pos, *detour, leg.start_xy]
-        t = self.model.path_time_s(path, self.model.transit_speed_m_s)
-        t += self.model.turn_time_s(heading, leg.heading_deg) if heading is not None else 0.0
-        t += GIMBAL_SETTLE_S if pitch is not None and pitch != leg.gimbal_pitch_deg else 0.0
-        t += self.model.segment_time_s(leg.length_m, leg.speed_m_s)
-        return t, polyline_length_m(path) + leg.length_m, detour
+        cost = self._path([pos, *detour, leg.start_xy], self.model.transit_speed_m_s)
+        turn = self.model.turn_time_s(heading, leg.heading_deg) if heading is not None else 0.0
+        turn += GIMBAL_SETTLE_S if pitch is not None and pitch != leg.gimbal_pitch_deg else 0.0
+        cost = cost + self._hover(turn) + self._path([leg.start_xy, leg.end_xy], leg.speed_m_s)
+        return cost, detour
 
     def return_cost(self, pos: np.ndarray):
         detour = self.router.route(pos, self.home_xy)
-        path = [pos, *detour, self.home_xy]
-        t = self.model.path_time_s(path, self.model.transit_speed_m_s) + self.model.descent_time_s(self.altitude_m)
-        return t, polyline_length_m(path), detour
+        cost = self._path([pos, *detour, self.home_xy], self.model.transit_speed_m_s)
+        return cost + self._hover(self.model.descent_time_s(self.altitude_m)), detour
+
+    def fits(self, total: Cost) -> bool:
+        return total.time_s <= self.budget_s and total.energy_j <= self.energy_budget_j
 
     def alone_fits(self, leg: LegPlan) -> bool:
-        t, _, _ = self.leg_cost(self.home_xy, None, None, leg)
-        rt, _, _ = self.return_cost(leg.end_xy)
-        return self.model.climb_time_s(self.altitude_m) + t + rt <= self.budget_s
+        cost, _ = self.leg_cost(self.home_xy, None, None, leg)
+        back, _ = self.return_cost(leg.end_xy)
+        return self.fits(self.climb() + cost + back)
 
 
 def pack_sorties(
     legs: list[LegPlan], home_xy: np.ndarray, altitude_m: float, model: FlightModel,
-    router: NoFlyRouter, budget_s: float,
+    router: NoFlyRouter, budget_s: float, power: PowerModel | None = None, energy_budget_j: float | None = None,
 ) -> list[SortiePlan]:
-    """Greedy, order-preserving split of ``legs`` into sorties of at most ``budget_s`` seconds."""
-    packer = _Packer(home_xy, altitude_m, model, router, budget_s)
+    """Greedy, order-preserving split of ``legs`` into sorties within ``budget_s`` (and the energy budget)."""
+    packer = _Packer(home_xy, altitude_m, model, router, budget_s, power,
+                     energy_budget_j if energy_budget_j is not None else float("inf"))
     queue, sorties = deque(legs), []
-    cur, t_acc, len_acc = SortiePlan(), 0.0, 0.0
+    cur, acc = SortiePlan(), Cost()
     while queue:
         leg = queue.popleft()
         if not cur.legs and not packer.alone_fits(leg):
             queue.extendleft(reversed(_split(leg)))
             continue
-        pos = cur.legs[-1].end_xy if cur.legs else home_xy
-        heading = cur.legs[-1].heading_deg if cur.legs else None
-        pitch = cur.legs[-1].gimbal_pitch_deg if cur.legs else None
-        t, length, detour = packer.leg_cost(pos, heading, pitch, leg)
-        base = t_acc if cur.legs else model.climb_time_s(altitude_m)
-        rt, rlen, _ = packer.return_cost(leg.end_xy)
-        if cur.legs and base + t + rt > budget_s:
-            sorties.append(_close(cur, packer, t_acc, len_acc))
-            cur, t_acc, len_acc = SortiePlan(), 0.0, 0.0
+        last = cur.legs[-1] if cur.legs else None
+        cost, detour = packer.leg_cost(last.end_xy if last else home_xy, last.heading_deg if last else None,
+                                       last.gimbal_pitch_deg if last else None, leg)
+        base = acc if cur.legs else packer.climb()
+        back, _ = packer.return_cost(leg.end_xy)
+        if cur.legs and not packer.fits(base + cost + back):
+            sorties.append(_close(cur, packer, acc))
+            cur, acc = SortiePlan(), Cost()
             queue.appendleft(leg)
             continue
         cur.legs.append(leg)
         cur.approaches.append(detour)
-        t_acc, len_acc = base + t, len_acc + length
+        acc = base + cost
     if cur.legs:
-        sorties.append(_close(cur, packer, t_acc, len_acc))
+        sorties.append(_close(cur, packer, acc))
     return sorties
 
 
-def _close(cur: SortiePlan, packer: _Packer, t_acc: float, len_acc: float) -> SortiePlan:
-    rt, rlen, detour = packer.return_cost(cur.legs[-1].end_xy)
+def _close(cur: SortiePlan, packer: _Packer, acc: Cost) -> SortiePlan:
+    back, detour = packer.return_cost(cur.legs[-1].end_xy)
+    total = acc + back
     cur.return_path = detour
-    cur.flight_time_s = t_acc + rt
-    cur.path_length_m = len_acc + rlen
+    cur.flight_time_s, cur.path_length_m, cur.energy_j = total.time_s, total.length_m, total.energy_j
     return cur
 
 

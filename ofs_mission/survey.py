@@ -17,6 +17,7 @@ from ofs_mission.geo.routing import NoFlyRouter
 from ofs_mission.geo.strips import StripLayout, auto_grid_angle, boustrophedon, layout_strips, strip_layout
 from ofs_mission.mission import Home, Mission
 from ofs_mission.mission_build import build_mission
+from ofs_mission.power import PowerModel
 from ofs_mission.settings import PlanSettings, direction_azimuth
 from ofs_mission.sorties import LegPlan, pack_sorties
 
@@ -105,9 +106,10 @@ def plan_survey(
         plans.append(plan)
     model = FlightModel.from_camera(camera, settings.transit_speed_m_s)
     router = NoFlyRouter([shapely.buffer(h, settings.keepout_m) for h in area.holes_local])
-    budget = camera.flight_time_s * (1.0 - settings.reserve)
+    usable = 1.0 - settings.reserve
     all_legs = [leg for p in plans for leg in p.legs]
-    sorties = pack_sorties(all_legs, home_xy, settings.altitude_m, model, router, budget)
+    sorties = pack_sorties(all_legs, home_xy, settings.altitude_m, model, router, camera.flight_time_s * usable,
+                           PowerModel.from_camera(camera), camera.battery_wh * 3600.0 * usable)
     return build_mission(area, camera, settings, home, plans, sorties, interval_mode)
 
 

@@ -44,25 +44,27 @@ class DirectionOverlap:
 
 
 def track_azimuth_deg(mission: Mission, leg: Leg) -> float:
-    """Azimuth of the leg's flight line (entry → exit), or its direction's grid angle for a one-photo leg."""
-    a, b = (np.array(mission.frame.to_local(w.lon_deg, w.lat_deg)) for w in (leg.waypoints[0], leg.waypoints[-1]))
-    d = b - a
-    if np.hypot(*d) > 1e-3:
-        return math.degrees(math.atan2(d[0], d[1])) % 360.0
+    """Azimuth of the leg's flight line: its direction's grid angle as the planner used it (so footprint
+    extents are measured on the very same axes), else the entry → exit azimuth modulo 180°."""
     for s in mission.summary.directions:
         if s.direction == leg.direction:
             return s.grid_angle_deg
-    return leg.look_azimuth_deg
+    a, b = (np.array(mission.frame.to_local(w.lon_deg, w.lat_deg)) for w in (leg.waypoints[0], leg.waypoints[-1]))
+    d = b - a
+    if np.hypot(*d) > 1e-3:
+        return math.degrees(math.atan2(d[0], d[1])) % 180.0
+    return leg.look_azimuth_deg % 180.0
 
 
 def footprint_extent_m(camera: Camera, alt_m: float, pitch_deg: float, heading_deg: float,
                        track_deg: float) -> tuple[float, float]:
     """(along-track, across-track) footprint extent as the planner measures it, for the given attitude."""
-    return _extent(camera, round(alt_m, 1), round(pitch_deg, 1), round(heading_deg % 360.0, 1), round(track_deg, 1))
+    return _extent(camera, round(alt_m, 1), round(pitch_deg, 1), round(heading_deg % 360.0, 1), track_deg)
 
 
 @lru_cache(maxsize=4096)
-def _extent(camera: Camera, alt_m: float, pitch_deg: float, heading_deg: float, track_deg: float) -> tuple[float, float]:
+def _extent(camera: Camera, alt_m: float, pitch_deg: float, heading_deg: float,
+            track_deg: float) -> tuple[float, float]:
     fp = compute_footprint(camera, max(alt_m, 0.1), pitch_deg, heading_deg)
     layout = strip_layout(fp, track_deg, 0.0, 0.0)
     return layout.footprint_along_m, layout.footprint_across_m
@@ -92,33 +94,40 @@ def _direction(mission: Mission, name: str, legs: list[Leg], by_leg: dict[int, l
     cam, settings = mission.camera, mission.settings
     track = track_azimuth_deg(mission, legs[0])
     along_u, across_u = track_axes(track)
-    shots = [s for leg in legs for s in by_leg.get(leg.index, [])]
-    ref = _median_attitude(shots, legs[0])
-    along_m, across_m = footprint_extent_m(cam, *ref, track)
+    extent = {leg.index: footprint_extent_m(cam, *_median_attitude(by_leg.get(leg.index, []), leg), track)
+              for leg in legs}
     gaps: list[float] = []
+    fronts: list[float] = []
     for leg in legs:
         leg_shots = by_leg.get(leg.index, [])
         if len(leg_shots) >= 2:
-            pos = np.sort(np.array([[s.x_m, s.y_m] for s in leg_shots]) @ along_u)
-            gaps += list(np.diff(pos))
-        elif leg.photo_count >= 2:  # the leg was planned with photos but flown without two: all of it is a gap
-            gaps.append(leg.length_m)
-    lines = _line_offsets(legs, by_leg, across_u, 0.1 * across_m)
-    line_gaps = np.diff(lines) if len(lines) >= 2 else np.array([])
+            leg_gaps = list(np.diff(np.sort(np.array([[s.x_m, s.y_m] for s in leg_shots]) @ along_u)))
+        elif leg.photo_count >= 2:  # planned with photos but flown without two: the whole leg is a gap
+            leg_gaps = [leg.length_m]
+        else:
+            continue
+        gaps += leg_gaps
+        fronts += [1.0 - g / extent[leg.index][0] for g in leg_gaps]
+    lines = _lines(legs, by_leg, across_u, extent)
+    pairs = list(zip(lines[:-1], lines[1:], strict=True))
+    sides = [1.0 - (b[0] - a[0]) / ((a[1] + b[1]) / 2.0) for a, b in pairs]
+    line_gaps = [b[0] - a[0] for a, b in pairs]
     return DirectionOverlap(
-        direction=name, legs_flown=len(legs), photos_taken=len(shots),
+        direction=name, legs_flown=len(legs), photos_taken=sum(len(by_leg.get(leg.index, [])) for leg in legs),
         front_overlap_requested=settings.front_overlap,
-        front_overlap_min=_overlap(max(gaps), along_m) if gaps else None,
-        front_overlap_median=_overlap(float(np.median(gaps)), along_m) if gaps else None,
-        photo_spacing_max_m=round(max(gaps), 4) if gaps else None, footprint_along_m=round(along_m, 4),
+        front_overlap_min=round(float(min(fronts)), 6) if fronts else None,
+        front_overlap_median=round(float(np.median(fronts)), 6) if fronts else None,
+        photo_spacing_max_m=round(float(max(gaps)), 4) if gaps else None,
+        footprint_along_m=round(float(np.median([e[0] for e in extent.values()])), 4),
         side_overlap_requested=settings.side_overlap,
-        side_overlap_min=_overlap(float(line_gaps.max()), across_m) if line_gaps.size else None,
-        strip_spacing_max_m=round(float(line_gaps.max()), 4) if line_gaps.size else None,
-        footprint_across_m=round(across_m, 4), lines=len(lines),
+        side_overlap_min=round(float(min(sides)), 6) if sides else None,
+        strip_spacing_max_m=round(float(max(line_gaps)), 4) if line_gaps else None,
+        footprint_across_m=round(float(np.median([e[1] for e in extent.values()])), 4), lines=len(lines),
     )
 
 
 def _median_attitude(shots: list[Shot], leg: Leg) -> tuple[float, float, float]:
+    """Median height, gimbal pitch and (circular) mean heading of a leg's photos; the plan's without photos."""
     if not shots:
         w = leg.waypoints[0]
         return w.alt_rel_m, leg.gimbal_pitch_deg, w.heading_deg
@@ -127,21 +136,19 @@ def _median_attitude(shots: list[Shot], leg: Leg) -> tuple[float, float, float]:
             heading % 360.0)
 
 
-def _line_offsets(legs: list[Leg], by_leg: dict[int, list[Shot]], across_u: np.ndarray, merge_m: float) -> list[float]:
-    """Across-track positions of the flown lines; legs on one line (split pieces) merge."""
-    offsets = sorted(float(np.mean(np.array([[s.x_m, s.y_m] for s in by_leg[leg.index]]) @ across_u))
-                     for leg in legs if by_leg.get(leg.index))
-    lines: list[list[float]] = []
-    for c in offsets:
-        if lines and c - lines[-1][-1] <= merge_m:
-            lines[-1].append(c)
+def _lines(legs: list[Leg], by_leg: dict[int, list[Shot]], across_u: np.ndarray,
+           extent: dict[int, tuple[float, float]]) -> list[tuple[float, float]]:
+    """(across-track position, across-track footprint extent) of each flown line, in across order; legs on
+    one line (pieces split by a no-fly zone or a sortie boundary) merge."""
+    offsets = sorted((float(np.mean(np.array([[s.x_m, s.y_m] for s in by_leg[leg.index]]) @ across_u)),
+                      extent[leg.index][1]) for leg in legs if by_leg.get(leg.index))
+    groups: list[list[tuple[float, float]]] = []
+    for c, width in offsets:
+        if groups and c - groups[-1][-1][0] <= 0.1 * width:
+            groups[-1].append((c, width))
         else:
-            lines.append([c])
-    return [float(np.mean(group)) for group in lines]
-
-
-def _overlap(gap_m: float, extent_m: float) -> float:
-    return round(1.0 - gap_m / extent_m, 6)
+            groups.append([(c, width)])
+    return [(float(np.mean([c for c, _ in g])), float(np.mean([w for _, w in g]))) for g in groups]
 
 
 def position_errors_m(mission: Mission, flight: SortieFlight) -> tuple[float | None, float | None, int]:

@@ -26,12 +26,12 @@ def render_dryrun_png(mission: Mission, flights: list[SortieFlight], report: Dry
     for k, flight in enumerate(flights):
         colour = SORTIE_COLOURS[k % len(SORTIE_COLOURS)]
         plan = planned_path_local(mission, flight.sortie_index)
-        ax.plot(plan[:, 0], plan[:, 1], color="black", lw=0.8, ls="--", alpha=0.6, zorder=2,
+        ax.plot(plan[:, 0], plan[:, 1], color="black", lw=0.7, ls="--", alpha=0.8, zorder=4,
                 label="planned path" if k == 0 else None)
         if flight.rows:
             xy = mission.frame.to_local_array(np.array([[r.lon_deg, r.lat_deg] for r in flight.rows]))
             ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.2, alpha=0.85, zorder=3,
-                    label=f"flown, sortie {flight.sortie_index + 1}")
+                    label=f"flown, sortie {flight.sortie_index}")
         taken = np.array([[s.x_m, s.y_m] for s in flight.taken]).reshape(-1, 2)
         missed = np.array([[s.x_m, s.y_m] for s in flight.missed]).reshape(-1, 2)
         ax.scatter(taken[:, 0], taken[:, 1], s=6, color=colour, edgecolor="none", zorder=4)

@@ -24,7 +24,7 @@ from ofs_mission.sitl.dryrun_overlap import (
     position_errors_m,
 )
 from ofs_mission.sitl.flightlog import SortieFlight
-from ofs_mission.sitl.power import PowerModel
+from ofs_mission.power import PowerModel
 
 SCHEMA = "ofs.dryrun/1"
 OVERLAP_TOLERANCE = 0.02  # realised overlap may fall this far (absolute) below the request
@@ -87,6 +87,7 @@ class DryRunReport:
 
     @property
     def ok(self) -> bool:
+        """True when the dry run found nothing the operator must fix."""
         return not self.problems
 
     def to_dict(self) -> dict[str, Any]:
@@ -145,7 +146,7 @@ def build_report(mission: Mission, flights: list[SortieFlight], engine: str) -> 
     missed = tuple(_missed(mission, f) for f in flights)
     problems = _sortie_problems(mission, sorties, flights) + _overlap_problems(directions)
     warnings = tuple(
-        f"sortie {s.index + 1}: flew {s.flight_time_flown_s:.0f} s, planned {s.flight_time_planned_s:.0f} s"
+        f"sortie {s.index}: flew {s.flight_time_flown_s:.0f} s, planned {s.flight_time_planned_s:.0f} s"
         for s in sorties
         if s.completed and abs(s.flight_time_flown_s / max(s.flight_time_planned_s, 1e-9) - 1.0)
         > FLIGHT_TIME_WARN_FRACTION
@@ -192,7 +193,7 @@ def _sortie_problems(mission: Mission, sorties: tuple[SortieResult, ...], flight
     out = []
     cam = mission.camera
     for s, f in zip(sorties, flights, strict=True):
-        n = s.index + 1
+        n = s.index
         if not s.completed:
             out.append(Problem(kind="incomplete", sortie=s.index,
                                message=f"sortie {n} did not land within the time limit ({'; '.join(f.notes)})"))

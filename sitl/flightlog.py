@@ -3,7 +3,8 @@
 The CSV has exactly the columns ``time_s, lat_deg, lon_deg, alt_m, heading_deg, gimbal_pitch_deg,
 event``; ``alt_m`` is the height above home, ``event`` is empty on plain samples and ``photo`` on
 every image actually taken (the capture simulator renders those rows), ``missed_photo`` on a trigger
-the camera could not serve, plus ``takeoff``, ``leg_start``, ``leg_end``, ``sortie_start`` and ``land``.
+the camera could not serve, plus ``takeoff``, ``waypoint`` (a detour point reached), ``leg_start``,
+``leg_end``, ``item_reached`` (PX4) and ``land``.
 """
 
 from __future__ import annotations
@@ -69,14 +70,17 @@ class SortieFlight:
 
     @property
     def duration_s(self) -> float:
+        """Take-off to landing (first to last row)."""
         return self.rows[-1].time_s - self.rows[0].time_s if self.rows else 0.0
 
     @property
     def taken(self) -> list[Shot]:
+        """The photos the camera took."""
         return [s for s in self.shots if s.taken]
 
     @property
     def missed(self) -> list[Shot]:
+        """The triggers the camera could not serve."""
         return [s for s in self.shots if not s.taken]
 
 

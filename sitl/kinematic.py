@@ -39,6 +39,7 @@ class Move:
 
     @property
     def length(self) -> float:
+        """Straight-line length of the segment (m)."""
         return float(np.linalg.norm(self.p1 - self.p0))
 
     @property
@@ -52,6 +53,7 @@ class Move:
 
     @property
     def duration(self) -> float:
+        """Rest-to-rest flight time of the segment (s)."""
         _, t_acc, t_cruise = self._profile
         return 2.0 * t_acc + t_cruise if self.length > 0 else 0.0
 
@@ -96,6 +98,7 @@ class _Flight:
         self.triggers: list[tuple[float, np.ndarray, int]] = []
 
     def event(self, kind: str) -> None:
+        """Log an event row at the current time and pose."""
         self.events.append((self.t, self.pos.copy(), self.heading, self.pitch, kind))
 
     def move(self, target: np.ndarray, speed: float, accel: float | None = None) -> Move:
@@ -149,11 +152,13 @@ def fly_kinematic(mission: Mission, sortie_index: int) -> SortieFlight:
     for leg, approach in zip(legs, sortie.approach_paths, strict=True):
         for w in approach:
             f.move(_local(frame, w), min(w.speed_m_s, transit))
+            f.event("waypoint")
         f.move(_local(frame, leg.waypoints[0]), transit)
         f.turn(leg.waypoints[0].heading_deg, leg.gimbal_pitch_deg)
         f.fly_leg(leg, frame)
     for w in sortie.return_path:
         f.move(_local(frame, w), min(w.speed_m_s, transit))
+        f.event("waypoint")
     f.move(np.array([home[0], home[1], f.pos[2]]), transit)
     f.move(np.array([home[0], home[1], 0.0]), cam.descent_rate_m_s)
     f.event("land")
@@ -171,15 +176,16 @@ def _to_flight(f: _Flight, sortie_index: int) -> SortieFlight:
         shots.append(Shot(time_s=t, x_m=float(p[0]), y_m=float(p[1]), alt_m=float(p[2]), heading_deg=heading,
                           gimbal_pitch_deg=leg.gimbal_pitch_deg, leg_index=leg_index, taken=taken, reason=reason))
         rows_local.append((t, p, heading, leg.gimbal_pitch_deg, PHOTO if taken else MISSED_PHOTO))
-    for times, xyz, heading, pitch in f.samples:
-        hs, ps = np.broadcast_to(heading, times.shape), np.broadcast_to(pitch, times.shape)
+    for times, xyz, hdg, pit in f.samples:
+        hs, ps = np.broadcast_to(hdg, times.shape), np.broadcast_to(pit, times.shape)
         rows_local += [(float(t), p, float(h), float(g), "") for t, p, h, g in zip(times, xyz, hs, ps, strict=True)]
     rows_local += [(t, p, h, g, kind) for t, p, h, g, kind in f.events]
     rows_local.sort(key=lambda r: (r[0], r[4] != ""))
     xy = np.array([r[1][:2] for r in rows_local])
     lonlat = frame.to_wgs84_array(xy)
     rows = [LogRow(time_s=r[0], lat_deg=float(ll[1]), lon_deg=float(ll[0]), alt_m=float(r[1][2]),
-                   heading_deg=r[2], gimbal_pitch_deg=r[3], event=r[4]) for r, ll in zip(rows_local, lonlat, strict=True)]
+                   heading_deg=r[2], gimbal_pitch_deg=r[3], event=r[4])
+            for r, ll in zip(rows_local, lonlat, strict=True)]
     return SortieFlight(sortie_index=sortie_index, engine="kinematic", rows=rows, shots=shots)
 
 

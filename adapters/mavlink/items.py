@@ -61,6 +61,7 @@ class MissionItem:
 
     @property
     def is_global(self) -> bool:
+        """True when x/y are latitude/longitude · 1e7."""
         return self.frame in GLOBAL_FRAMES
 
     def key(self) -> tuple:
@@ -84,14 +85,18 @@ class _Builder:
 
     def add(self, command: int, frame: int, params: tuple[float, ...] = (), x: int = 0, y: int = 0,
             z: float = 0.0) -> None:
+        """Append one item with the next seq (params float32-rounded)."""
         p = [f32(v) for v in (*params, 0.0, 0.0, 0.0, 0.0)[:4]]
-        self.items.append(MissionItem(seq=len(self.items), frame=frame, command=command, param1=p[0],
+        seq = len(self.items)  # current = 1 on item 0: the mission starts there (MAVSDK rejects none)
+        self.items.append(MissionItem(seq=seq, frame=frame, command=command, current=int(seq == 0), param1=p[0],
                                       param2=p[1], param3=p[2], param4=p[3], x=x, y=y, z=f32(z)))
 
     def do(self, command: int, *params: float, x: int = 0, y: int = 0, z: float = 0.0) -> None:
+        """A DO/camera/gimbal item in MAV_FRAME_MISSION."""
         self.add(command, FRAME_MISSION, params, x, y, z)
 
     def nav(self, command: int, lat: float, lon: float, alt: float, *params: float) -> None:
+        """A positional item in MAV_FRAME_GLOBAL_RELATIVE_ALT_INT."""
         self.add(command, FRAME_GLOBAL_RELATIVE_ALT_INT, params, _e7(lat), _e7(lon), alt)
 
     def set_speed(self, speed_m_s: float) -> None:

@@ -15,9 +15,9 @@ from __future__ import annotations
 import logging
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from typing import Any, Iterator
+from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
@@ -31,7 +31,10 @@ log = logging.getLogger(__name__)
 MAV = mavutil.mavlink
 GCS_SYSTEM, GCS_COMPONENT = 255, MAV.MAV_COMP_ID_MISSIONPLANNER
 MISSION = MAV.MAV_MISSION_TYPE_MISSION
-MIN_GAP_S, MAX_GAP_S = 0.02, 0.5
+MIN_GAP_S, MAX_GAP_S = 0.005, 0.5
+MAX_AHEAD = 8  # most items a nudge sends past the last request heard
+ACK_WAIT_S = 0.3  # silence after the last item before the read-back takes over (the ACK may be lost)
+RESTART_S = 1.0  # silence after which an upload starts over with MISSION_COUNT
 
 
 class Link:
@@ -46,13 +49,15 @@ class Link:
             raise LinkError(f"cannot open MAVLink connection {connection!r}: {exc}") from None
         self.connection = connection
         self.target = (0, 0)
-        self.srtt = 0.01
+        self.srtt = 0.005
         self._last_hb = 0.0
 
     def close(self) -> None:
+        """Close the connection."""
         self.conn.close()
 
     def heartbeat(self, force: bool = False) -> None:
+        """Our GCS heartbeat, at most once a second (vehicles drop partners that stay silent)."""
         now = time.monotonic()
         if force or now - self._last_hb >= 1.0:
             self.conn.mav.heartbeat_send(MAV.MAV_TYPE_GCS, MAV.MAV_AUTOPILOT_INVALID, 0, 0, 0)
@@ -72,6 +77,7 @@ class Link:
         raise LinkError(f"no vehicle heartbeat on {self.connection} within {self.timeout_s:g} s")
 
     def send(self, msg: Any) -> None:
+        """Send one MAVLink message."""
         self.conn.mav.send(msg)
 
     def recv(self, types: Sequence[str], timeout: float) -> Any | None:
@@ -93,12 +99,14 @@ class Link:
 
     def gap(self) -> float:
         """How long to wait for an answer before retransmitting: a few smoothed round trips."""
-        return min(MAX_GAP_S, max(MIN_GAP_S, 4.0 * self.srtt))
+        return min(MAX_GAP_S, max(MIN_GAP_S, 2.5 * self.srtt + 0.002))
 
     def sample_rtt(self, seconds: float) -> None:
+        """Fold one round-trip sample into the smoothed estimate (TCP's 1/8 gain)."""
         self.srtt = 0.875 * self.srtt + 0.125 * seconds
 
     def item_msg(self, it: MissionItem) -> Any:
+        """MISSION_ITEM_INT for ``it`` addressed to the target."""
         return MAV.MAVLink_mission_item_int_message(
             self.target[0], self.target[1], it.seq, it.frame, it.command, it.current, it.autocontinue,
             it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, it.mission_type)
@@ -117,60 +125,95 @@ class _Upload:
         self.link, self.progress = link, progress
         self.msgs = [link.item_msg(it) for it in items]
         self.n = len(items)
-        self.last_req = -1  # highest seq requested so far
-        self.sent_at: dict[int, float] = {}
         self.resent = 0
         self.last_heard = time.monotonic()
+        self.deferred: int | None = None  # a MAV_MISSION_ERROR that may only answer a speculative item
+        self.start()
+
+    def start(self) -> None:
+        """(Re)send MISSION_COUNT and forget progress: the vehicle starts the transfer over."""
+        self.last_req = -1  # highest seq requested so far
+        self.nudges = 0  # nudges since the last new request
+        self.sent_at: dict[int, float] = {}
+        self.sent_twice: set[int] = set()
+        self.count_sent = time.monotonic()
+        self.link.send(MAV.MAVLink_mission_count_message(*self.link.target, self.n, MISSION))
 
     def send_item(self, seq: int) -> None:
+        """Send item ``seq`` and remember when (and whether it went out before)."""
         self.link.send(self.msgs[seq])
+        if seq in self.sent_at:
+            self.sent_twice.add(seq)
         self.sent_at.setdefault(seq, time.monotonic())
 
     def on_request(self, seq: int) -> None:
+        """Answer a MISSION_REQUEST(_INT) for ``seq``; a new highest request is progress."""
         if seq >= self.n:
             return
         if seq > self.last_req:
-            if seq - 1 in self.sent_at:
+            if seq - 1 in self.sent_at and seq - 1 not in self.sent_twice:  # Karn: no ambiguous samples
                 self.link.sample_rtt(time.monotonic() - self.sent_at[seq - 1])
-            self.last_req = seq
+            self.last_req, self.nudges = seq, 0
             if self.progress:
                 self.progress("upload", seq, self.n)
         else:
             self.resent += 1
         self.send_item(seq)
 
-    def nudge(self) -> None:
-        """Nothing heard for a few round trips: resend what the vehicle may have missed."""
-        if self.last_req < 0:
-            self.link.send(MAV.MAVLink_mission_count_message(*self.link.target, self.n, MISSION))
+    def nudge(self, now: float) -> None:
+        """Nothing heard for a few round trips: resend the requested item and a growing window after it.
+
+        A speculative item the vehicle accepts makes it request the next, and that request may be lost
+        too, so the window widens with each silent round.
+        MISSION_COUNT is repeated only after RESTART_S of silence (MAVSDK answers a repeated count with
+        BUSY); before that the vehicle, if it got the count, takes a speculative item 0.
+        """
+        if now - self.last_heard > RESTART_S and now - self.count_sent > RESTART_S:
             self.resent += 1
+            self.start()
             return
-        for seq in (self.last_req, self.last_req + 1):
-            if seq < self.n:
-                self.send_item(seq)
-                self.resent += 1
+        self.nudges += 1  # the vehicle may be several items ahead of the last request we heard
+        for seq in range(max(self.last_req, 0), min(self.n, self.last_req + 2 + min(self.nudges, MAX_AHEAD))):
+            self.send_item(seq)
+            self.resent += 1
+
+    def on_ack(self, result: int) -> bool:
+        """True when the upload is complete; raises on a refusal."""
+        if result == ack.ACCEPTED:
+            done = self.last_req >= self.n - 2 and self.n - 1 in self.sent_at
+            if done and self.progress:
+                self.progress("upload", self.n, self.n)
+            return done
+        if result == ack.INVALID_SEQUENCE:  # ArduPilot's answer to a speculative item
+            return False
+        if result == MAV.MAV_MISSION_ERROR and self.sent_at:  # PX4's answer to an item outside a transfer
+            self.deferred = result
+            return False
+        raise ack.rejected(result, f"mission upload of {self.n} items")
 
     def run(self) -> int:
+        """Drive the upload until the vehicle's MISSION_ACK; the number of retransmissions."""
         link = self.link
-        link.send(MAV.MAVLink_mission_count_message(*link.target, self.n, MISSION))
         while True:
             m = link.recv(("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"), link.gap())
             now = time.monotonic()
             if m is None:
                 if now - self.last_heard > link.timeout_s:
+                    if self.deferred is not None:
+                        raise ack.rejected(self.deferred, f"mission upload of {self.n} items")
                     raise LinkError(f"the vehicle stopped answering during the upload (item {max(self.last_req, 0)}"
                                     f" of {self.n}, silent for {link.timeout_s:g} s)")
-                self.nudge()
+                if self.last_req >= self.n - 2 and self.n - 1 in self.sent_at and now - self.last_heard > ACK_WAIT_S:
+                    log.info("no MISSION_ACK after the last item; the read-back decides")
+                    return self.resent
+                self.nudge(now)
                 continue
             self.last_heard = now
             if m.get_type() != "MISSION_ACK":
+                self.deferred = None
                 self.on_request(m.seq)
-            elif m.type == ack.ACCEPTED and self.last_req >= self.n - 2 and self.n - 1 in self.sent_at:
-                if self.progress:
-                    self.progress("upload", self.n, self.n)
+            elif self.on_ack(m.type):
                 return self.resent
-            elif m.type not in (ack.ACCEPTED, ack.INVALID_SEQUENCE):
-                raise ack.rejected(m.type, f"mission upload of {self.n} items")
 
 
 class Session:

@@ -21,7 +21,10 @@ from ofs_mission.errors import LinkError, MissionFormatError
 
 log = logging.getLogger(__name__)
 
-BACKENDS = {"pymavlink": "ofs_mission.adapters.mavlink.protocol", "mavsdk": "ofs_mission.adapters.mavlink.mavsdk_backend"}
+BACKENDS = {
+    "pymavlink": "ofs_mission.adapters.mavlink.protocol",
+    "mavsdk": "ofs_mission.adapters.mavlink.mavsdk_backend",
+}
 ProgressFn = Callable[[str, int, int], None]  # (phase "upload" | "verify", done, total)
 DEFAULT_TIMEOUT_S = 5.0
 DEFAULT_RETRIES = 2
@@ -33,7 +36,7 @@ class UploadResult:
 
     item_count: int
     retransmissions: int  # messages this side sent again (lost or late answers); 0 where a backend cannot tell
-    seconds: float  # upload plus read-back
+    seconds: float  # upload plus read-back, from the vehicle's first heartbeat on
     verified: bool  # the read-back matched the items sent, item by item
     attempts: int = 1
     backend: str = "pymavlink"
@@ -55,7 +58,8 @@ class Session(Protocol):
 class Backend(Protocol):
     """A backend module: ``session(connection, timeout_s=...)`` is a context manager yielding a Session."""
 
-    def session(self, connection: str, *, timeout_s: float) -> AbstractContextManager[Session]: ...
+    def session(self, connection: str, *, timeout_s: float) -> AbstractContextManager[Session]:
+        """Open a link to the vehicle (waits for its heartbeat)."""
 
 
 def get_backend(name: str) -> Backend:
@@ -78,9 +82,9 @@ def upload(connection: str, items: Sequence[MissionItem], *, backend: str = "pym
         raise MissionFormatError("nothing to upload: the mission has no items")
     _check_sequence(items)
     impl = get_backend(backend)
-    t0 = time.monotonic()
     resent, last_diff = 0, ""
     with impl.session(connection, timeout_s=timeout_s) as link:
+        t0 = time.monotonic()  # after the vehicle's heartbeat: transfer time only
         for attempt in range(1, retries + 2):
             resent += link.upload(items, progress)
             stored, n = link.download(progress)
@@ -142,7 +146,7 @@ def compare(sent: Sequence[MissionItem], stored: Sequence[MissionItem]) -> str:
     if len(sent) != len(stored):
         return f"the vehicle holds {len(stored)} items, {len(sent)} were sent"
     skip_home = sent[0].command == NAV_WAYPOINT and sent[0].frame == FRAME_GLOBAL
-    for a, b in zip(sent, stored):
+    for a, b in zip(sent, stored, strict=True):
         if skip_home and a.seq == 0:
             continue
         if not same_item(a, b):

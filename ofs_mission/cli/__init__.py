@@ -18,7 +18,12 @@ from ofs_mission.errors import OfsError
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "plan": ("plan", "Plan a multidirectional oblique survey from a GeoJSON area."),
     "cameras": ("cameras", "List the built-in camera profiles."),
+    "sim": ("sim", "Synthetic scenes and a capture simulator with ground truth (scene, capture)."),
+    "reacquire": ("reacquire", "Plan complementary reacquisition strips for low-quality target regions."),
+    "export": ("export", "Export a mission to DJI JSON, DJI WPML KMZ, QGC .plan or .waypoints."),
+    "upload": ("upload", "Upload one sortie to a MAVLink vehicle and verify it by read-back."),
     "serve": ("serve", "Run the field workstation service (API, uploads, status page)."),
+    "sitl": ("sitl", "Dry-run sorties (kinematic model or PX4 SITL) and report planned vs flown."),
     "app-sim": ("app_sim", "Simulate the phone app: download a sortie, upload its frames, print feedback."),
 }
 
@@ -52,7 +57,7 @@ def cli(verbose: int) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script: user errors are one line and exit code 2."""
     try:
-        cli.main(args=argv, prog_name="ofs", standalone_mode=False)
+        result = cli.main(args=argv, prog_name="ofs", standalone_mode=False)
     except OfsError as exc:
         click.echo(f"error: {exc}", err=True)
         return exc.exit_code
@@ -64,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except click.exceptions.Exit as exc:
         return int(exc.exit_code or 0)
-    return 0
+    return result if isinstance(result, int) else 0  # ctx.exit(n) comes back as n
 
 
 if __name__ == "__main__":

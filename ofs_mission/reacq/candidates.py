@@ -39,6 +39,7 @@ class Row:
     speed_m_s: float
     spacing_m: float
     direction: str
+    speed_reason: str = "max_speed"  # which limit set the speed (see survey.choose_speed)
 
     @property
     def start_xy(self) -> np.ndarray:
@@ -117,6 +118,8 @@ def family_rows(task: CaptureTask, pos: np.ndarray, look_az: float, pitch: float
                 min_images: int = 3) -> list[dict] | None:
     """Rows (as dicts) covering ``pos`` (the task's targets) from one direction; None when unflyable."""
     nadir = pitch <= -89.999
+    if not nadir:  # keep the horizon out of the image
+        pitch = min(pitch, -(camera.vfov_deg / 2.0 + 1.5))
     u = pos[:, 2]
     h = (u.max() if nadir else u.mean()) + cfg.standoff_m * math.sin(math.radians(-pitch))
     h = float(np.clip(h, limits.min_height_m, limits.max_height_m))
@@ -141,13 +144,14 @@ def family_rows(task: CaptureTask, pos: np.ndarray, look_az: float, pitch: float
     span = (sr.max() - sr.min()) + 0.8 * chord_r
     n_ph = max(min_images, int(math.ceil(span / s_ph)) + 1)
     offsets = _row_offsets(sw, s_row, task.kind, cfg)
-    speed, _ = choose_speed(camera, s_ph, cfg.speed_m_s)
-    if interval_mode:
-        speed = s_ph / math.ceil(s_ph / speed - 1e-9)
+    speed, reason = choose_speed(camera, s_ph, cfg.speed_m_s)
+    if interval_mode:  # DJI timed shots take whole seconds
+        rounded = s_ph / math.ceil(s_ph / speed - 1e-9)
+        speed, reason = (rounded, "whole_second_interval") if rounded < speed - 1e-9 else (speed, reason)
     t = (np.arange(n_ph) - (n_ph - 1) / 2.0) * s_ph + (sr.max() + sr.min()) / 2.0
     heading = math.degrees(math.atan2(along[0], along[1])) % 360.0 if nadir else look_az
     return [{"photos_xy": t[:, None] * along + w * across, "alt_m": h, "heading_deg": heading,
-             "speed_m_s": speed, "spacing_m": s_ph} for w in offsets]
+             "pitch_deg": pitch, "speed_m_s": speed, "speed_reason": reason, "spacing_m": s_ph} for w in offsets]
 
 
 def _row_offsets(sw: np.ndarray, s_row: float, kind: str, cfg: ReacqConfig) -> np.ndarray:
@@ -180,7 +184,7 @@ def generate_candidates(tasks: list[CaptureTask], pos: np.ndarray, normals: np.n
             families.append(Family(
                 index=fam, task=task.index, kind="grid" if task.kind == "area" else "strips", direction=label,
                 source=source,
-                rows=tuple(Row(family=fam, row=j, pitch_deg=pitch, look_az_deg=look_az, direction=label, **r)
+                rows=tuple(Row(family=fam, row=j, look_az_deg=look_az, direction=label, **r)
                            for j, r in enumerate(rows)),
             ))
     return families

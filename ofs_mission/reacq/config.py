@@ -59,8 +59,9 @@ class ReacqConfig:
     group_weight_fraction: float = 0.95  # each region–direction group covers 95 % of its error weight
     samples_per_target: int = 3  # the centre plus surface samples inside the region's radius
     max_existing_views: int = 24  # strongest initial-survey views kept per sample
+    max_history_views: int = 96  # views kept per sample in H once strips are accepted (strongest first)
     min_view_quality: float = 0.05  # a view below this does not count as seeing a sample
-    max_range_factor: float = 3.0  # views farther than this × standoff do not count
+    max_range_m: float = 250.0  # views farther than this do not count
     speed_m_s: float | None = None
     reserve: float = 0.25
     occlusion: str = "splat"  # "splat" (ray casting against sample discs) or "none"

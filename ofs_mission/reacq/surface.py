@@ -5,7 +5,7 @@ side 1.5 × the median sample spacing so neighbours overlap) and rays are cast w
 ``RaycastingScene``. This works on any sample cloud — facades, roofs and terrain alike — without a
 surface reconstruction step, and casts millions of rays a second on a CPU; a voxel grid would need a
 hand-written ray march and blurs thin walls. A ray camera → sample is free when it hits nothing
-before the last ``tolerance`` metres (the sample's own splat and its neighbours).
+before the last ``tolerance`` metres (half a splat: coplanar neighbours are only hit at the sample).
 """
 
 from __future__ import annotations
@@ -109,4 +109,4 @@ def splat_occluder(samples: SurfaceSamples, size_factor: float = 1.5) -> RayOccl
     corners = np.stack([p - h * t1 - h * t2, p + h * t1 - h * t2, p + h * t1 + h * t2, p - h * t1 + h * t2], axis=1)
     base = 4 * np.arange(len(p))[:, None]
     tris = np.concatenate([base + np.array([[0, 1, 2]]), base + np.array([[0, 2, 3]])])
-    return RayOccluder(corners.reshape(-1, 3), tris, tolerance_m=2.0 * side)
+    return RayOccluder(corners.reshape(-1, 3), tris, tolerance_m=0.5 * side)

@@ -12,9 +12,10 @@ import numpy as np
 
 from ofs_mission.captures import CaptureCamera, CaptureManifest, CaptureOrigin, CaptureRecord
 from ofs_mission.geo.camera import Camera
-from ofs_mission.mission import Mission
+from ofs_mission.mission import Home, Mission
 from ofs_mission.reacq.surface import SurfaceSamples
 from ofs_mission.reacq.targets import Region, TargetOrigin, TargetSet
+from ofs_mission.settings import PlanSettings
 
 
 @dataclass(frozen=True)
@@ -109,3 +110,30 @@ def targets_from_samples(samples: SurfaceSamples, idx: np.ndarray, error: np.nda
         for i, e in zip(idx, error, strict=True)
     )
     return TargetSet(origin=origin, regions=regions)
+
+
+DEMO_BOXES = (Box(-30, -20, -10, 10, 25), Box(20, -15, 40, 15, 15), Box(-5, 30, 15, 45, 20))
+DEMO_ORIGIN = TargetOrigin(lat_deg=47.37, lon_deg=8.54, alt_m=400.0)
+
+
+def survey_captures(origin: TargetOrigin, half_size_m: float, camera: Camera,
+                    settings: PlanSettings) -> CaptureManifest:
+    """Plan ``settings`` over the square ±``half_size_m`` around the origin and return its perfect captures."""
+    from ofs_mission.geo.area import load_area
+    from ofs_mission.survey import plan_survey
+
+    h = half_size_m
+    ring = np.array([[-h, -h], [h, -h], [h, h], [-h, h], [-h, -h]], dtype=float)
+    lonlat = origin.frame().to_wgs84_array(ring)
+    area = load_area({"type": "Polygon", "coordinates": [lonlat.tolist()]})
+    home = Home(lat_deg=origin.lat_deg, lon_deg=origin.lon_deg, alt_amsl_m=origin.alt_m)
+    return captures_from_mission(plan_survey(area, camera, settings, home), camera, origin)
+
+
+def facade_targets(samples: SurfaceSamples, n: int, origin: TargetOrigin, seed: int = 0,
+                   min_height_m: float = 2.0) -> TargetSet:
+    """``n`` random wall samples (above ``min_height_m``) as regions with errors in [0.3, 1]."""
+    rng = np.random.default_rng(seed)
+    walls = np.flatnonzero((np.abs(samples.normals[:, 2]) < 0.1) & (samples.points[:, 2] > min_height_m))
+    idx = rng.choice(walls, size=min(n, len(walls)), replace=False)
+    return targets_from_samples(samples, idx, rng.uniform(0.3, 1.0, len(idx)), origin)

@@ -96,8 +96,9 @@ class TargetSet:
             for r in data["regions"]
         )
         o = data["origin"]
-        return cls(origin=TargetOrigin(lat_deg=float(o["lat_deg"]), lon_deg=float(o["lon_deg"]), alt_m=float(o["alt_m"])),
-                   regions=regions, extra={k: v for k, v in data.items() if k not in ("schema", "origin", "regions")})
+        origin = TargetOrigin(lat_deg=float(o["lat_deg"]), lon_deg=float(o["lon_deg"]), alt_m=float(o["alt_m"]))
+        extra = {k: v for k, v in data.items() if k not in ("schema", "origin", "regions")}
+        return cls(origin=origin, regions=regions, extra=extra)
 
 
 def region_arrays(regions: tuple[Region, ...] | list[Region]) -> dict[str, np.ndarray]:

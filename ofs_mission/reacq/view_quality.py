@@ -6,13 +6,12 @@ Stereo support of a view pair at a sample = √(q_a q_b) × R(angle), with R the
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Protocol
 
 import numpy as np
 
-from ofs_mission.geo.footprint import camera_axes
 
 FOV_MARGIN = 0.15  # quality ramps from 0 at the image border to 1 this fraction (of the half-size) inside
 
@@ -39,11 +38,11 @@ class Views:
                    tan_half_w: np.ndarray | float, tan_half_h: np.ndarray | float) -> Views:
         """Views from positions and heading/pitch (``camera_axes`` conventions)."""
         pos = np.asarray(pos, dtype=float).reshape(-1, 3)
-        h = np.broadcast_to(np.asarray(heading_deg, dtype=float), (len(pos),))
-        p = np.broadcast_to(np.asarray(pitch_deg, dtype=float), (len(pos),))
-        axes = [camera_axes(float(a), float(b)) for a, b in zip(h, p, strict=True)]
-        stack = [np.array([ax[k] for ax in axes]).reshape(-1, 3) for k in range(3)]
-        return cls(pos, stack[0], stack[1], stack[2],
+        h = np.radians(np.broadcast_to(np.asarray(heading_deg, dtype=float), (len(pos),)))
+        p = np.radians(np.broadcast_to(np.asarray(pitch_deg, dtype=float), (len(pos),)))
+        fwd = np.column_stack([np.sin(h) * np.cos(p), np.cos(h) * np.cos(p), np.sin(p)])  # = camera_axes
+        right = np.column_stack([np.cos(h), -np.sin(h), np.zeros(len(h))])
+        return cls(pos, fwd, right, np.cross(right, fwd),
                    np.broadcast_to(np.asarray(tan_half_w, dtype=float), (len(pos),)).copy(),
                    np.broadcast_to(np.asarray(tan_half_h, dtype=float), (len(pos),)).copy())
 
@@ -116,6 +115,36 @@ def pair_support(q_a: np.ndarray, u_a: np.ndarray, q_b: np.ndarray, u_b: np.ndar
     return np.sqrt(np.maximum(q_a * q_b, 0.0)) * resp
 
 
+TABLE_SIZE = 32769  # cos-indexed lookup tables: ≤ 0.03° steps at 8°, exact zero outside the response
+
+
+@lru_cache(maxsize=16)
+def _cos_table(kind: str, a: float, b: float) -> np.ndarray:
+    angle = np.degrees(np.arccos(np.linspace(-1.0, 1.0, TABLE_SIZE)))
+    values = angular_response(angle, a, b) if kind == "response" else gaussian_kernel(angle, a)
+    return values.astype(np.float32)
+
+
+def _lookup(table: np.ndarray, cos: np.ndarray) -> np.ndarray:
+    idx = ((np.clip(cos, -1.0, 1.0) + 1.0) * ((TABLE_SIZE - 1) / 2.0) + 0.5).astype(np.int32)
+    return table[idx]
+
+
+def response_of_cos(cos: np.ndarray, lo_deg: float = 8.0, hi_deg: float = 60.0) -> np.ndarray:
+    """``angular_response`` of the angle whose cosine is given (table lookup, for the hot loops)."""
+    return _lookup(_cos_table("response", lo_deg, hi_deg), cos)
+
+
+def kernel_of_cos(cos: np.ndarray, sigma_deg: float = 35.0) -> np.ndarray:
+    """``gaussian_kernel`` of the angle whose cosine is given (table lookup)."""
+    return _lookup(_cos_table("kernel", sigma_deg, 0.0), cos)
+
+
+def pair_support_cos(q_prod: np.ndarray, cos: np.ndarray, lo_deg: float = 8.0, hi_deg: float = 60.0) -> np.ndarray:
+    """Stereo support from a quality product and the cosine of the pair angle (no 3-vector temporaries)."""
+    return np.sqrt(np.maximum(q_prod, 0.0)) * response_of_cos(cos, lo_deg, hi_deg)
+
+
 def camera_tan_halves(sensor_w_mm: float, sensor_h_mm: float, focal_mm: float) -> tuple[float, float]:
     """tan of the half horizontal and vertical field of view of a pinhole camera."""
     return sensor_w_mm / (2.0 * focal_mm), sensor_h_mm / (2.0 * focal_mm)
@@ -125,5 +154,3 @@ def unit(v: np.ndarray) -> np.ndarray:
     """Normalise along the last axis."""
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
 
-
-DEG = math.pi / 180.0

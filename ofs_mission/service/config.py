@@ -25,12 +25,15 @@ class ServiceConfig:
 
     @property
     def db_path(self) -> Path:
+        """The SQLite database."""
         return self.data_dir / "ofs.db"
 
     @property
     def token_path(self) -> Path:
+        """The bearer-token file (mode 0600)."""
         return self.data_dir / "token"
 
     @property
     def surveys_dir(self) -> Path:
+        """Per-survey files: mission.json and frames/."""
         return self.data_dir / "surveys"

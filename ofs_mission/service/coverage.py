@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -61,7 +62,7 @@ def assess_coverage(mission: Mission, records: tuple[CaptureRecord, ...] | list[
     directions: dict[str, Any] = {}
     gaps_local: dict[str, Any] = {}
     features = []
-    for direction in dict.fromkeys(leg.direction for leg in mission.legs if leg.kind == "survey"):
+    for direction in dict.fromkeys(leg.direction for leg in mission.legs):
         legs = [leg for leg in mission.legs if leg.direction == direction]
         mine = [s for s in shots if s.leg.direction == direction]
         gap = _gaps(area, mine, min_views, min_gap_m2)
@@ -101,7 +102,7 @@ def _shots(mission: Mission, records: Any) -> tuple[list[Shot], list[dict[str, s
     lonlat = np.array([[r.lon_deg, r.lat_deg] for r in records])
     xy = mission.frame.to_local_array(lonlat)
     shots, unusable = [], []
-    for rec, pos in zip(records, xy):
+    for rec, pos in zip(records, xy, strict=True):
         if not 0 <= rec.leg < len(mission.legs):
             unusable.append({"id": rec.id, "reason": f"leg {rec.leg} is not in the mission"})
             continue
@@ -133,7 +134,7 @@ def _front_overlaps(shots: list[Shot], mission: Mission) -> list[float]:
         azimuth = math.radians(_track_azimuth(mission, mine[0].leg))
         u = np.array([math.sin(azimuth), math.cos(azimuth)])
         mine.sort(key=lambda s: float(np.dot(s.xy, u)))
-        for a, b in zip(mine, mine[1:]):
+        for a, b in pairwise(mine):
             spacing = float(np.dot(b.xy - a.xy, u))
             out.append(1.0 - spacing / (0.5 * (a.along_chord_m + b.along_chord_m)))
     return out
@@ -151,7 +152,7 @@ def _side_overlaps(legs: list[Leg], shots: list[Shot], mission: Mission) -> list
         offsets[leg_index] = float(np.mean([np.dot(s.xy, normal) for s in mine]))
         widths[leg_index] = float(np.median([s.across_chord_m for s in mine]))
     order = sorted(offsets, key=offsets.get)  # type: ignore[arg-type]
-    return [1.0 - abs(offsets[b] - offsets[a]) / (0.5 * (widths[a] + widths[b])) for a, b in zip(order, order[1:])]
+    return [1.0 - abs(offsets[b] - offsets[a]) / (0.5 * (widths[a] + widths[b])) for a, b in pairwise(order)]
 
 
 def _gaps(area: Any, shots: list[Shot], min_views: int, min_gap_m2: float) -> Any:

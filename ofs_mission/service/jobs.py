@@ -77,6 +77,7 @@ class JobRunner:
             self.store.set_job(job_id, "done", result=result)
 
     def shutdown(self) -> None:
+        """Stop taking jobs; running ones are abandoned (marked failed at the next start)."""
         self._pool.shutdown(wait=False, cancel_futures=True)
 
 

@@ -11,6 +11,7 @@ Message = dict[str, Any]
 Receive = Callable[[], Awaitable[Message]]
 Send = Callable[[Message], Awaitable[None]]
 ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
+DRAIN_MAX_BYTES = 256 * 1024 * 1024  # beyond this the connection is simply closed
 
 
 class BodyLimitMiddleware:
@@ -34,19 +35,22 @@ class BodyLimitMiddleware:
                 await _reply(send, 400, "Content-Length is not a number")
                 return
             if too_big:
+                await _drain(receive)
                 await _reply(send, 413, f"request body over the {limit} byte limit")
                 return
             await self.app(scope, receive, send)
             return
         body = await _read_capped(receive, limit)  # chunked: buffer up to the limit, then replay
         if body is None:
+            await _drain(receive)
             await _reply(send, 413, f"request body over the {limit} byte limit")
             return
         await self.app(scope, _replay(body, receive), send)
 
 
 async def _read_capped(receive: Receive, limit: int) -> bytes | None:
-    chunks, size = [], 0
+    chunks: list[bytes] = []
+    size = 0
     while True:
         message = await receive()
         if message["type"] == "http.disconnect":
@@ -58,6 +62,16 @@ async def _read_capped(receive: Receive, limit: int) -> bytes | None:
         chunks.append(chunk)
         if not message.get("more_body", False):
             return b"".join(chunks)
+
+
+async def _drain(receive: Receive) -> None:
+    """Read and drop the rest of the body, so the client (still sending) gets to read the 413."""
+    drained = 0
+    while drained < DRAIN_MAX_BYTES:
+        message = await receive()
+        if message["type"] == "http.disconnect" or not message.get("more_body", False):
+            return
+        drained += len(message.get("body", b""))
 
 
 def _replay(body: bytes, receive: Receive) -> Receive:
@@ -76,6 +90,5 @@ def _replay(body: bytes, receive: Receive) -> Receive:
 async def _reply(send: Send, status: int, detail: str) -> None:
     payload = json.dumps({"detail": detail}).encode()
     await send({"type": "http.response.start", "status": status,
-                "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(payload)).encode()),
-                            (b"connection", b"close")]})
+                "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(payload)).encode())]})
     await send({"type": "http.response.body", "body": payload})

@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 from typing import Any
 
 from fastapi import APIRouter, HTTPException, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
 from starlette.datastructures import UploadFile
+from starlette.requests import ClientDisconnect
 
 from ofs_mission.errors import CaptureFormatError
 from ofs_mission.service.app import state_of
@@ -22,6 +24,7 @@ from ofs_mission.service.config import IMAGE_MAGIC, IMAGE_TYPES
 from ofs_mission.service.records import canonical_metadata, record_from_dict
 from ofs_mission.service.storage import CAPTURE_ID
 
+log = logging.getLogger(__name__)
 router = APIRouter(tags=["captures"])
 UPLOAD_DOC = {"requestBody": {"required": True, "content": {"multipart/form-data": {"schema": {
     "type": "object", "required": ["metadata", "frame"],
@@ -39,7 +42,11 @@ async def upload_capture(survey_id: str, request: Request) -> JSONResponse:
     ctype = request.headers.get("content-type", "")
     if not ctype.lower().startswith("multipart/form-data"):
         raise HTTPException(415, f"upload must be multipart/form-data, got {ctype or 'no content type'!r}")
-    form = await request.form(max_files=1, max_fields=4, max_part_size=state.config.max_metadata_bytes)
+    try:
+        form = await request.form(max_files=1, max_fields=4, max_part_size=state.config.max_metadata_bytes)
+    except ClientDisconnect:  # the link dropped mid-body: nothing was written, the phone will retry
+        log.info("upload to %s: client disconnected before the body was complete", survey_id)
+        return JSONResponse({"detail": "client disconnected"}, status_code=400)
     try:
         metadata_text, frame = form.get("metadata"), form.get("frame")
         if not isinstance(frame, UploadFile):

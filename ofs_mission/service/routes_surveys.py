@@ -12,6 +12,7 @@ from ofs_mission.errors import CameraError, PlanningError
 from ofs_mission.service.app import state_of
 
 router = APIRouter(tags=["surveys"])
+NULLABLE = {"grid_angle_deg", "speed_m_s", "transit_speed_m_s"}  # None = automatic
 MEDIA_TYPES = {"dji-json": "application/json", "kmz": "application/vnd.google-earth.kmz",
                "plan": "application/json", "waypoints": "text/plain; charset=utf-8"}
 
@@ -174,10 +175,22 @@ def _settings(values: dict[str, Any]) -> Any:
     unknown = sorted(set(values) - known)
     if unknown:
         raise PlanningError(f"unknown plan setting(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
-    try:
-        return PlanSettings.from_dict(values)
-    except TypeError as exc:
-        raise PlanningError(f"plan settings: {exc}") from None
+    for name, value in values.items():
+        if name == "directions":
+            ok = isinstance(value, list) and all(isinstance(d, str) for d in value)
+            _need(ok, f"plan setting directions must be a list of names, got {value!r}")
+        elif name == "capture_mode":
+            _need(value is None or isinstance(value, str), f"plan setting capture_mode must be a name, got {value!r}")
+        else:
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            ok = number or (value is None and name in NULLABLE)
+            _need(ok, f"plan setting {name} must be a number, got {value!r}")
+    return PlanSettings.from_dict(values)
+
+
+def _need(ok: bool, message: str) -> None:
+    if not ok:
+        raise PlanningError(message)
 
 
 def _safe(name: str) -> str:

@@ -86,9 +86,12 @@ def _svg(mission: Any, captures: list[Any], report: dict[str, Any] | None) -> st
     """Area, strips, received positions and gaps, drawn north-up in the local frame."""
     frame = mission.frame
     area = shape(mission.area)
-    outline = np.asarray(area.convex_hull.exterior.coords) if area.geom_type != "Point" else np.zeros((1, 2))
-    xy = frame.to_local_array(outline)
-    lo, hi = xy.min(axis=0) - 60.0, xy.max(axis=0) + 60.0
+    extent = [np.asarray(area.convex_hull.exterior.coords)[:, :2]]
+    extent.append(np.array([[w.lon_deg, w.lat_deg] for leg in mission.legs for w in leg.waypoints]))
+    extent.append(np.array([[mission.home.lon_deg, mission.home.lat_deg]]))
+    xy = frame.to_local_array(np.concatenate(extent))
+    lo, hi = xy.min(axis=0) - 20.0, xy.max(axis=0) + 20.0
+    lo, hi = (lo + hi) / 2 - (hi - lo).max() / 2, (lo + hi) / 2 + (hi - lo).max() / 2  # square, centred
     scale = SIZE_PX / float(max(hi - lo))
 
     def pts(lonlat: np.ndarray) -> str:
@@ -103,7 +106,7 @@ def _svg(mission: Any, captures: list[Any], report: dict[str, Any] | None) -> st
         for ring in poly.interiors:
             out.append(f"<polygon class='hole' points='{pts(np.asarray(ring.coords))}' fill='#f4f1ea' stroke='#a44'/>")
     for leg in mission.legs:
-        line = [[w.lon_deg, w.lat_deg] for w in leg.waypoints]
+        line = np.array([[w.lon_deg, w.lat_deg] for w in leg.waypoints])
         out.append(f"<polyline class='strip' points='{pts(line)}' fill='none' stroke-opacity='0.5' "
                    f"stroke='{COLOURS.get(leg.direction, '#555')}'/>")
     for gap in (report or {}).get("gaps", {}).get("features", []):
@@ -112,13 +115,15 @@ def _svg(mission: Any, captures: list[Any], report: dict[str, Any] | None) -> st
                        "fill='#e33' fill-opacity='0.45' stroke='#c00'/>")
     if captures:
         lonlat = np.array([[c.metadata["lon_deg"], c.metadata["lat_deg"]] for c in captures])
-        for c, p in zip(captures, pts(lonlat).split(" ")):
+        for c, p in zip(captures, pts(lonlat).split(" "), strict=True):
             x, y = p.split(",")
             colour = COLOURS.get(mission.legs[c.leg].direction, "#555") if c.leg < len(mission.legs) else "#555"
             out.append(f"<circle class='capture' cx='{x}' cy='{y}' r='2.5' fill='{colour}'/>")
     hx, hy = pts(np.array([[mission.home.lon_deg, mission.home.lat_deg]])).split(",")
     out.append(f"<rect class='home' x='{float(hx) - 5}' y='{float(hy) - 5}' width='10' height='10' fill='#000'/>")
-    out.append(f"<text x='8' y='{SIZE_PX - 8}' font-size='12'>N ↑ · {100 * scale:.0f} px = 100 m</text></svg>")
+    legend = " ".join(f"<tspan fill='{c}'>■ {d}</tspan>" for d, c in COLOURS.items())
+    out.append(f"<text x='8' y='{SIZE_PX - 8}' font-size='12'>N ↑ · {100 * scale:.0f} px = 100 m · {legend} "
+               "<tspan fill='#c00'>■ gap</tspan> · ■ home</text></svg>")
     return "".join(out)
 
 

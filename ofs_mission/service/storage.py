@@ -65,6 +65,7 @@ class StoredCapture:
     received_at: float
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON view of the row (what the API lists)."""
         return {"seq": self.seq, "id": self.capture_id, "sortie": self.sortie, "leg": self.leg,
                 "sha256": self.sha256, "size_bytes": self.size_bytes, "content_type": self.content_type,
                 "received_at": self.received_at, "metadata": self.metadata}
@@ -84,6 +85,7 @@ class Store:
         self._db.executescript(_SCHEMA)
 
     def close(self) -> None:
+        """Close the database connection."""
         with self._lock:
             self._db.close()
 
@@ -106,6 +108,7 @@ class Store:
         return survey_id
 
     def survey_row(self, survey_id: str) -> dict[str, Any] | None:
+        """The survey's row, or None (also for ids that are not server-made)."""
         if not SERVER_ID.match(survey_id):
             return None
         with self._lock:
@@ -114,6 +117,7 @@ class Store:
         return None if row is None else {"id": row[0], "name": row[1], "created_at": row[2]}
 
     def list_surveys(self) -> list[dict[str, Any]]:
+        """All surveys, oldest first, with their capture counts."""
         with self._lock:
             rows = self._db.execute(
                 "SELECT s.id, s.name, s.created_at, COUNT(c.seq) FROM surveys s "
@@ -121,10 +125,12 @@ class Store:
         return [{"id": r[0], "name": r[1], "created_at": r[2], "capture_count": r[3]} for r in rows]
 
     def mission_path(self, survey_id: str) -> Path:
+        """Where the survey's ``ofs.mission/1`` file lives."""
         return self.survey_dir(survey_id) / "mission.json"
 
     # ---- captures ------------------------------------------------------------------------------
     def get_capture(self, survey_id: str, capture_id: str) -> StoredCapture | None:
+        """One committed capture by its client id, or None."""
         with self._lock:
             row = self._db.execute(
                 "SELECT seq, capture_id, sortie, leg, sha256, meta_hash, meta_json, stored_name, size_bytes, "
@@ -133,6 +139,7 @@ class Store:
         return None if row is None else _capture(row)
 
     def list_captures(self, survey_id: str) -> list[StoredCapture]:
+        """The survey's committed captures in arrival order."""
         with self._lock:
             rows = self._db.execute(
                 "SELECT seq, capture_id, sortie, leg, sha256, meta_hash, meta_json, stored_name, size_bytes, "
@@ -141,6 +148,7 @@ class Store:
         return [_capture(r) for r in rows]
 
     def capture_count(self, survey_id: str) -> int:
+        """How many captures of the survey are committed."""
         with self._lock:
             return int(self._db.execute("SELECT COUNT(*) FROM captures WHERE survey_id = ?",
                                         (survey_id,)).fetchone()[0])
@@ -188,6 +196,7 @@ class Store:
 
     # ---- jobs ----------------------------------------------------------------------------------
     def add_job(self, survey_id: str, kind: str, params: dict[str, Any]) -> str:
+        """A queued job row; returns its new id."""
         job_id = new_id()
         with self._lock:
             self._db.execute("INSERT INTO jobs (id, survey_id, kind, params_json, state, created_at) "
@@ -197,12 +206,14 @@ class Store:
 
     def set_job(self, job_id: str, state: str, result: dict[str, Any] | None = None,
                 error: str | None = None) -> None:
+        """Move a job to ``state`` (running, done, failed) with its result or error."""
         column = "started_at" if state == "running" else "finished_at"
         with self._lock:
             self._db.execute(f"UPDATE jobs SET state = ?, {column} = ?, result_json = ?, error = ? WHERE id = ?",
                              (state, time.time(), None if result is None else json.dumps(result), error, job_id))
 
     def get_job(self, job_id: str) -> dict[str, Any] | None:
+        """One job by id, or None."""
         if not SERVER_ID.match(job_id):
             return None
         with self._lock:
@@ -211,6 +222,7 @@ class Store:
         return None if row is None else _job(row)
 
     def latest_job(self, survey_id: str, kind: str, state: str = "done") -> dict[str, Any] | None:
+        """The newest job of ``kind`` in ``state`` for the survey, or None."""
         with self._lock:
             row = self._db.execute("SELECT id, survey_id, kind, params_json, state, created_at, started_at, "
                                    "finished_at, result_json, error FROM jobs WHERE survey_id = ? AND kind = ? "

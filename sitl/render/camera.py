@@ -49,7 +49,7 @@ class PinholeCamera:
         v, u = np.mgrid[0:self.height_px, 0:self.width_px].astype(np.float64) + 0.5
         d = np.stack([(u - self.cx_px) / self.fx_px, (v - self.cy_px) / self.fy_px, np.ones_like(u)], axis=-1)
         d = d.reshape(-1, 3)
-        return d / np.linalg.norm(d, axis=1, keepdims=True)
+        return (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -28,8 +28,8 @@ class Lighting:
 
     sun_azimuth_deg: float = 150.0
     sun_elevation_deg: float = 45.0
-    sun_irradiance: float = 3.0
-    sky_irradiance: float = 0.55
+    sun_irradiance: float = 2.2
+    sky_irradiance: float = 0.6
     shadows: bool = True
 
     @property
@@ -71,25 +71,35 @@ class Renderer:
             o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.triangles.astype(np.uint32))
         )
         self._normals = mesh.normals().astype(np.float32)
-        self._uvs = mesh.uvs.astype(np.float32)
         self._material = mesh.material
         self._flat, self._offsets, self._sizes = _mip_pyramid(textures)
         tile_m = np.ones(MATERIAL_COUNT, np.float32)
         spec = np.zeros(MATERIAL_COUNT, np.float32)
         for m in MATERIALS:
             tile_m[m.id], spec[m.id] = m.texture_m, m.specular
-        self._texels_per_m = textures.shape[1] / tile_m
         self._specular = spec
+        # One gather per pixel fetches everything shading needs about its triangle.
+        uv = mesh.uvs.astype(np.float32)
+        mat = mesh.material.astype(np.int64)
+        self._attr = np.ascontiguousarray(np.column_stack([
+            self._normals, uv[:, 0], uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0],
+            (textures.shape[1] / tile_m)[mat], spec[mat], mat.astype(np.float32),
+        ]).astype(np.float32))
 
     def render(self, camera: PinholeCamera, pose: CameraPose, lighting: Lighting,
-               rays_camera: np.ndarray | None = None) -> Frame:
-        """Render one pinhole view; ``rays_camera`` caches ``camera.unit_rays_camera()``."""
+               rays_camera: np.ndarray | None = None, truth: bool = True) -> Frame:
+        """Render one pinhole view; ``rays_camera`` caches ``camera.unit_rays_camera()`` (float32)."""
         rc = camera.unit_rays_camera() if rays_camera is None else rays_camera
-        dirs = (rc @ pose.rotation_cw.T).astype(np.float32)
-        origin = np.broadcast_to(np.asarray(pose.position_m, np.float32), dirs.shape)
-        radiance, t, tri, sunlit = self.shade(origin, dirs, camera.pixel_angle_rad, lighting)
+        rays = np.empty((rc.shape[0], 6), np.float32)
+        rays[:, :3] = np.asarray(pose.position_m, np.float32)
+        np.matmul(rc.astype(np.float32, copy=False), pose.rotation_cw.T.astype(np.float32), out=rays[:, 3:])
+        radiance, t, tri, sunlit = self.shade(rays, camera.pixel_angle_rad, lighting)
         h, w = camera.height_px, camera.width_px
         hit = tri >= 0
+        if not truth:
+            empty = np.empty((0, 0), np.float32)
+            return Frame(radiance=radiance.reshape(h, w, 3), depth_m=empty, triangle=tri.reshape(h, w),
+                         material=np.empty((0, 0), np.uint8), normal=empty, sunlit=sunlit.reshape(h, w))
         depth = np.where(hit, t * rc[:, 2], np.inf).astype(np.float32)
         normal = np.zeros((len(tri), 3), np.float32)
         normal[hit] = self._normals[tri[hit]]
@@ -98,83 +108,95 @@ class Renderer:
         return Frame(radiance=radiance.reshape(h, w, 3), depth_m=depth.reshape(h, w), triangle=tri.reshape(h, w),
                      material=material.reshape(h, w), normal=normal.reshape(h, w, 3), sunlit=sunlit.reshape(h, w))
 
-    def cast(self, origins: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """First hits: distance t (inf on miss), triangle id (−1 on miss), barycentric (u, v)."""
-        rays = self._o3d.core.Tensor(np.ascontiguousarray(np.hstack([origins, dirs]), np.float32))
-        ans = self._scene.cast_rays(rays, nthreads=self.threads)
+    def cast(self, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """First hits of (N, 6) rays: distance t (inf on miss), triangle id (−1 on miss), barycentric (u, v)."""
+        ans = self._scene.cast_rays(self._o3d.core.Tensor(np.ascontiguousarray(rays, np.float32)),
+                                    nthreads=self.threads)
         t = ans["t_hit"].numpy()
-        tri = ans["primitive_ids"].numpy().astype(np.int64)
+        tri = ans["primitive_ids"].numpy().view(np.int32)
         tri[~np.isfinite(t)] = -1
-        return t, tri.astype(np.int32), ans["primitive_uvs"].numpy()
+        return t, tri, ans["primitive_uvs"].numpy()
 
-    def occluded(self, origins: np.ndarray, dirs: np.ndarray) -> np.ndarray:
-        """Whether anything lies along each ray (shadow test)."""
-        rays = self._o3d.core.Tensor(np.ascontiguousarray(np.hstack([origins, dirs]), np.float32))
-        return self._scene.test_occlusions(rays, nthreads=self.threads).numpy().astype(bool)
+    def occluded(self, rays: np.ndarray) -> np.ndarray:
+        """Whether anything lies along each of (N, 6) rays (shadow test)."""
+        tensor = self._o3d.core.Tensor(np.ascontiguousarray(rays, np.float32))
+        return self._scene.test_occlusions(tensor, nthreads=self.threads).numpy().astype(bool)
 
-    def shade(self, origins: np.ndarray, dirs: np.ndarray, pixel_angle_rad: float | np.ndarray,
+    def shade(self, rays: np.ndarray, pixel_angle_rad: float | np.ndarray,
               lighting: Lighting) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Radiance (N, 3), distance t, triangle id and sun visibility for arbitrary rays."""
-        t, tri, bary = self.cast(origins, dirs)
-        out = sky_radiance(dirs)
-        hit = np.flatnonzero(tri >= 0)
+        """Radiance (N, 3), distance t, triangle id and sun visibility for (N, 6) rays (unit directions)."""
+        t, tri, bary = self.cast(rays)
+        hit_mask = tri >= 0
+        everything = bool(hit_mask.all())
+        hit = slice(None) if everything else np.flatnonzero(hit_mask)
+        out = np.empty((len(tri), 3), np.float32)
+        if not everything:
+            miss = np.flatnonzero(~hit_mask)
+            out[miss] = sky_radiance(rays[miss, 3:])
         sunlit = np.zeros(len(tri), bool)
-        if hit.size == 0:
+        if not hit_mask.any():
             return out, t, tri, sunlit
-        th, idx, d = t[hit], tri[hit], dirs[hit]
-        n = self._normals[idx]
+        th, d = t[hit], rays[hit, 3:]
+        attr = np.take(self._attr, tri[hit], axis=0)
+        n = attr[:, 0:3]
         cos_v = np.einsum("ij,ij->i", n, d)
-        n = np.where((cos_v > 0)[:, None], -n, n)
-        cos_v = np.abs(cos_v)
-        mat = self._material[idx]
+        n *= np.where(cos_v > 0, np.float32(-1), np.float32(1))[:, None]
+        np.abs(cos_v, out=cos_v)
+        mat = attr[:, 11].astype(np.int32)
         angle = pixel_angle_rad[hit] if isinstance(pixel_angle_rad, np.ndarray) else pixel_angle_rad
-        albedo = self._albedo(idx, bary[hit], mat, th * angle / np.maximum(cos_v, 0.25))
+        footprint = th * np.float32(angle) / np.maximum(cos_v, np.float32(0.25))
+        albedo = self._albedo(attr, bary[hit], mat, footprint)
         s = lighting.sun_direction.astype(np.float32)
-        cos_s = np.clip(n @ s, 0.0, None)
+        cos_s = np.maximum(n @ s, np.float32(0))
         vis = cos_s > 0
         if lighting.shadows and vis.any():
-            lit = np.flatnonzero(vis)
-            points = origins[hit][lit] + th[lit, None] * d[lit] + 0.02 * n[lit]
-            vis[lit] = ~self.occluded(points, np.broadcast_to(s, points.shape))
+            shadow = np.empty((len(th), 6), np.float32)
+            np.multiply(d, th[:, None], out=shadow[:, :3])
+            shadow[:, :3] += rays[hit, :3]
+            shadow[:, :3] += np.float32(0.02) * n
+            shadow[:, 3:] = s
+            vis[vis] = ~self.occluded(shadow[vis])
         sunlit[hit] = vis
-        sky_w = 0.6 + 0.4 * n[:, 2:3]
-        diffuse = albedo * (lighting.sun_irradiance * (cos_s * vis)[:, None]
-                            + lighting.sky_irradiance * sky_w + 0.08 * (1.0 - sky_w))
-        out[hit] = self._specular_mix(diffuse, n, d, cos_v, mat, vis, s, lighting)
+        sky_w = np.float32(0.6) + np.float32(0.4) * n[:, 2]
+        light = (np.float32(lighting.sun_irradiance) * cos_s * vis
+                 + np.float32(lighting.sky_irradiance - 0.08) * sky_w + np.float32(0.08))
+        albedo *= light[:, None]
+        out[hit] = self._specular_mix(albedo, n, d, cos_v, attr[:, 10], vis, s, lighting)
         return out, t, tri, sunlit
 
     def _specular_mix(self, diffuse: np.ndarray, n: np.ndarray, d: np.ndarray, cos_v: np.ndarray,
-                      mat: np.ndarray, vis: np.ndarray, s: np.ndarray, lighting: Lighting) -> np.ndarray:
-        f0 = self._specular[mat]
-        spec = np.flatnonzero(f0 > 0)
+                      f0_all: np.ndarray, vis: np.ndarray, s: np.ndarray, lighting: Lighting) -> np.ndarray:
+        spec = np.flatnonzero(f0_all > 0)
         if spec.size == 0:
             return diffuse
-        fresnel = f0[spec] + (1.0 - f0[spec]) * (1.0 - cos_v[spec]) ** 5
-        r = d[spec] - 2.0 * np.einsum("ij,ij->i", d[spec], n[spec])[:, None] * n[spec]
-        reflected = np.where(r[:, 2:3] > 0, sky_radiance(r), 0.06)
+        f0, ns, ds = f0_all[spec], n[spec], d[spec]
+        fresnel = f0 + (1.0 - f0) * (1.0 - cos_v[spec]) ** 5
+        r = ds - 2.0 * np.einsum("ij,ij->i", ds, ns)[:, None] * ns
+        reflected = np.where(r[:, 2:3] > 0, sky_radiance(r), np.float32(0.06))
         glint = lighting.sun_irradiance * 40.0 * np.exp(-((1.0 - np.clip(r @ s, -1, 1)) / 2e-3)) * vis[spec]
-        out = diffuse.copy()
-        out[spec] = (1.0 - fresnel[:, None]) * diffuse[spec] + fresnel[:, None] * (reflected * 1.2 + glint[:, None])
-        return out
+        mixed = (1.0 - fresnel[:, None]) * diffuse[spec] + fresnel[:, None] * (reflected * 1.2 + glint[:, None])
+        diffuse[spec] = mixed
+        return diffuse
 
-    def _albedo(self, tri: np.ndarray, bary: np.ndarray, mat: np.ndarray, footprint_m: np.ndarray) -> np.ndarray:
+    def _albedo(self, attr: np.ndarray, bary: np.ndarray, mat: np.ndarray, footprint_m: np.ndarray) -> np.ndarray:
         """Trilinear mip-mapped texture lookup at the hits' interpolated UVs."""
-        uv = self._uvs[tri]
-        b0 = 1.0 - bary[:, 0] - bary[:, 1]
-        tc = b0[:, None] * uv[:, 0] + bary[:, 0:1] * uv[:, 1] + bary[:, 1:2] * uv[:, 2]
-        tc = tc - np.floor(tc)
+        tc = attr[:, 3:5] + bary[:, 0:1] * attr[:, 5:7] + bary[:, 1:2] * attr[:, 7:9]
+        tc -= np.floor(tc)
         levels = len(self._sizes) - 1
-        lod = np.clip(np.log2(np.maximum(footprint_m * self._texels_per_m[mat], 1.0)), 0.0, levels)
-        l0 = np.minimum(np.floor(lod).astype(np.int64), levels)
+        lod = np.log2(np.maximum(footprint_m * attr[:, 9], np.float32(1.0)))
+        np.minimum(lod, np.float32(levels), out=lod)
+        l0 = lod.astype(np.int32)
+        frac = (lod - l0)[:, None]
         l1 = np.minimum(l0 + 1, levels)
-        frac = (lod - l0)[:, None].astype(np.float32)
-        return (1.0 - frac) * self._texel(mat, tc, l0) + frac * self._texel(mat, tc, l1)
+        a = self._texel(mat, tc, l0)
+        a += frac * (self._texel(mat, tc, l1) - a)
+        return a
 
     def _texel(self, mat: np.ndarray, tc: np.ndarray, level: np.ndarray) -> np.ndarray:
         size = self._sizes[level]
-        ix = np.minimum((tc[:, 0] * size).astype(np.int64), size - 1)
-        iy = np.minimum((tc[:, 1] * size).astype(np.int64), size - 1)
-        return self._flat[self._offsets[level] + (mat.astype(np.int64) * size + iy) * size + ix]
+        ix = np.minimum((tc[:, 0] * size).astype(np.int32), size - 1)
+        iy = np.minimum((tc[:, 1] * size).astype(np.int32), size - 1)
+        return np.take(self._flat, self._offsets[level] + (mat * size + iy) * size + ix, axis=0)
 
 
 def _mip_pyramid(textures: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -184,7 +206,7 @@ def _mip_pyramid(textures: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
         t = levels[-1]
         m, n = t.shape[0], t.shape[1] // 2
         levels.append(t.reshape(m, n, 2, n, 2, 3).mean(axis=(2, 4)))
-    sizes = np.array([lv.shape[1] for lv in levels], np.int64)
-    offsets = np.cumsum([0] + [lv.shape[0] * lv.shape[1] ** 2 for lv in levels[:-1]]).astype(np.int64)
+    sizes = np.array([lv.shape[1] for lv in levels], np.int32)
+    offsets = np.cumsum([0] + [lv.shape[0] * lv.shape[1] ** 2 for lv in levels[:-1]]).astype(np.int32)
     flat = np.concatenate([lv.reshape(-1, 3) for lv in levels])
     return flat, offsets, sizes

@@ -57,9 +57,9 @@ PRESETS: dict[str, Preset] = {
     "block": Preset(block_m=(32.0, 55.0), street_widths_m=(5.0, 9.0, 12.0), parcel_m=(16.0, 30.0),
                     weights={"lowrise": 2, "midrise": 3, "lshape": 2, "courtyard": 2, "tower": 1, "overhang": 1,
                              "park": 1, "plaza": 0.5}, sidewalk_tree_p=0.35, park_tree_per_100m2=0.6),
-    "campus": Preset(block_m=(55.0, 90.0), street_widths_m=(10.0, 14.0), parcel_m=(30.0, 50.0),
+    "campus": Preset(block_m=(50.0, 80.0), street_widths_m=(10.0, 14.0), parcel_m=(26.0, 40.0),
                      weights={"lowrise": 1, "midrise": 1, "lshape": 2, "courtyard": 2, "tower": 0.3,
-                              "overhang": 1, "park": 3, "plaza": 1}, sidewalk_tree_p=0.7, park_tree_per_100m2=0.9),
+                              "overhang": 1, "park": 1.5, "plaza": 0.5}, sidewalk_tree_p=0.7, park_tree_per_100m2=0.9),
     "lakeside": Preset(block_m=(35.0, 60.0), street_widths_m=(8.0, 12.0), parcel_m=(18.0, 32.0),
                        weights={"lowrise": 2, "midrise": 2, "lshape": 1, "courtyard": 1, "tower": 1, "overhang": 1,
                                 "park": 1.5, "plaza": 1}, sidewalk_tree_p=0.5, park_tree_per_100m2=0.7,
@@ -103,6 +103,9 @@ def generate_layout(seed: int, size_m: tuple[float, float], preset: str, max_hei
         grid_y0 = shore + PROMENADE_M
     xs = _intervals(rng, ex0, ex1, params)
     ys = _intervals(rng, grid_y0, ey1, params)
+    blocks = sum(1 for x in xs if not x[2]) * sum(1 for y in ys if not y[2])
+    pond_block = -1 if shore is not None else int(rng.integers(max(blocks, 1)))  # every scene has water
+    k = 0
     for xa, xb, x_street in xs:
         for ya, yb, y_street in ys:
             rect = (xa, ya, xb, yb)
@@ -111,7 +114,8 @@ def generate_layout(seed: int, size_m: tuple[float, float], preset: str, max_hei
                 if x_street != y_street:
                     _dashes(layout, rect, along_y=x_street)
             else:
-                _block(layout, rng, rect, params, max_height_m)
+                _block(layout, rng, rect, params, max_height_m, pond=(k == pond_block))
+                k += 1
     return layout
 
 
@@ -170,7 +174,8 @@ def _shrink(rect: Rect, d: float) -> Rect:
     return (rect[0] + d, rect[1] + d, rect[2] - d, rect[3] - d)
 
 
-def _block(layout: Layout, rng: np.random.Generator, rect: Rect, p: Preset, max_h: float) -> None:
+def _block(layout: Layout, rng: np.random.Generator, rect: Rect, p: Preset, max_h: float,
+           pond: bool = False) -> None:
     x0, y0, x1, y1 = rect
     walk = 2.5 if min(x1 - x0, y1 - y0) > 16 else 1.5
     inner = _shrink(rect, walk)
@@ -182,19 +187,20 @@ def _block(layout: Layout, rng: np.random.Generator, rect: Rect, p: Preset, max_
     length = (inner[2] - inner[0]) if along_x else (inner[3] - inner[1])
     count = max(1, int(round(length / rng.uniform(*p.parcel_m))))
     cuts = np.linspace(0.0, length, count + 1)
-    for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+    for j, (a, b) in enumerate(zip(cuts[:-1], cuts[1:], strict=True)):
         parcel = ((inner[0] + a, inner[1], inner[0] + b, inner[3]) if along_x
                   else (inner[0], inner[1] + a, inner[2], inner[1] + b))
-        _parcel(layout, rng, parcel, p, max_h)
+        _parcel(layout, rng, parcel, p, max_h, pond=pond and j == 0)
 
 
-def _parcel(layout: Layout, rng: np.random.Generator, rect: Rect, p: Preset, max_h: float) -> None:
+def _parcel(layout: Layout, rng: np.random.Generator, rect: Rect, p: Preset, max_h: float,
+            pond: bool = False) -> None:
     w, h = rect[2] - rect[0], rect[3] - rect[1]
     kinds = [k for k in p.weights if _fits(k, min(w, h), max_h)]
     weights = np.array([p.weights[k] for k in kinds])
-    kind = str(rng.choice(kinds, p=weights / weights.sum()))
+    kind = "park" if pond else str(rng.choice(kinds, p=weights / weights.sum()))
     if kind in ("park", "plaza"):
-        _open_space(layout, rng, rect, kind, p)
+        _open_space(layout, rng, rect, kind, p, pond)
         return
     layout.ground.append((rect, "concrete"))
     layout.buildings.append(_building(rng, rect, kind, max_h))
@@ -241,12 +247,13 @@ def _building(rng: np.random.Generator, rect: Rect, kind: str, max_h: float) -> 
     return Building(kind=kind, boxes=tuple(boxes), facade=facade, roof=roof)
 
 
-def _open_space(layout: Layout, rng: np.random.Generator, rect: Rect, kind: str, p: Preset) -> None:
+def _open_space(layout: Layout, rng: np.random.Generator, rect: Rect, kind: str, p: Preset,
+                force_pond: bool = False) -> None:
     x0, y0, x1, y1 = rect
     surface = "grass" if kind == "park" else "paving"
     w, h = x1 - x0, y1 - y0
     pond = None
-    if kind == "park" and min(w, h) > 14 and rng.uniform() < 0.6:
+    if kind == "park" and (force_pond or (min(w, h) > 14 and rng.uniform() < 0.6)):
         fx, fy = rng.uniform(0.25, 0.4, 2)
         pond = (x0 + fx * w, y0 + fy * h, x1 - fx * w, y1 - fy * h)
         layout.ground.append((pond, "water"))

@@ -3,6 +3,7 @@
 import math
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from ofs_mission.flight_time import FlightModel
@@ -18,7 +19,7 @@ def test_segment_time_trapezoid_and_triangle():
     assert MODEL.segment_time_s(100.0, 10.0) == pytest.approx(100 / 10 + 10 / 2)  # reaches 10 m/s
     assert MODEL.segment_time_s(10.0, 10.0) == pytest.approx(2 * math.sqrt(10 / 2))  # never reaches it
     assert MODEL.turn_time_s(350.0, 20.0) == pytest.approx(30.0 / 60.0)  # the short way round
-    assert MODEL.climb_time_s(80.0) == 20.0 and MODEL.descent_time_s(80.0) == 40.0
+    assert MODEL.climb_time_s(80.0) == 80 / 4 + 4 / 2 and MODEL.descent_time_s(80.0) == 80 / 2 + 2 / 2
 
 
 def test_each_sortie_fits_the_battery_and_resumes_where_the_last_stopped(survey_mission):
@@ -26,7 +27,9 @@ def test_each_sortie_fits_the_battery_and_resumes_where_the_last_stopped(survey_
     legs_seen = []
     for i, sortie in enumerate(survey_mission.sorties):
         assert sortie.flight_time_s <= cam.flight_time_s * (1 - reserve) + 1e-6
-        assert sortie.battery_fraction == pytest.approx(sortie.flight_time_s / cam.flight_time_s, rel=1e-5)
+        energy_fraction = sortie.energy_wh / cam.battery_wh
+        assert energy_fraction <= 1 - reserve + 1e-6
+        assert sortie.battery_fraction == pytest.approx(max(sortie.flight_time_s / cam.flight_time_s, energy_fraction), rel=1e-4)
         legs_seen += list(sortie.leg_indices)
         if i + 1 < len(survey_mission.sorties):
             assert sortie.resume_leg == survey_mission.sorties[i + 1].leg_indices[0]
@@ -54,3 +57,16 @@ def test_a_strip_longer_than_a_battery_is_split_without_losing_photos(block_geoj
     assert len(m.sorties) > len(roomy.sorties) and len(m.legs) > len(roomy.legs)
     assert m.summary.image_count == roomy.summary.image_count
     assert all(s.flight_time_s <= 135.0 + 1e-6 for s in m.sorties)
+
+
+def test_segment_energy_matches_a_numerical_integral():
+    from ofs_mission.power import PowerModel
+
+    power = PowerModel(hover_power_w=100.0, max_speed_m_s=12.0, climb_rate_m_s=5.0)
+    for distance in (100.0, 10.0):
+        t_end = MODEL.segment_time_s(distance, 10.0)
+        t = np.linspace(0.0, t_end, 200_001)
+        v_peak = min(10.0, math.sqrt(2.0 * distance))
+        v = np.minimum.reduce([2.0 * t, np.full_like(t, v_peak), 2.0 * (t_end - t)])
+        numeric = np.trapezoid(power.power_w(v, np.zeros_like(v)), t)
+        assert power.segment_energy_j(distance, 10.0, 2.0) == pytest.approx(numeric, rel=1e-5)

@@ -55,3 +55,29 @@ class PowerModel:
         vh[ok] = np.hypot(step[ok, 0], step[ok, 1]) / dt[ok]
         vz[ok] = step[ok, 2] / dt[ok]
         return float(np.sum(self.power_w(vh, vz) * dt) / 3600.0)
+
+    def segment_energy_j(self, distance_m: float, speed_m_s: float, accel_m_s2: float) -> float:
+        """Energy of a straight segment flown from rest to rest (the trapezoid of ``FlightModel``), in J.
+
+        ∫P dt = P_hover · (T + k_speed/v_max² · ∫v² dt), with ∫v² dt = v²·t_cruise + 2·v³/(3a) on a
+        trapezoid, or 2·v_peak³/(3a) on a triangle (v_peak = √(a·d)).
+        """
+        if distance_m <= 0:
+            return 0.0
+        a, v = accel_m_s2, speed_m_s
+        if distance_m >= v * v / a:
+            duration = distance_m / v + v / a
+            v2_integral = v * v * (distance_m - v * v / a) / v + 2 * v**3 / (3 * a)
+        else:
+            peak = (a * distance_m) ** 0.5
+            duration = 2 * peak / a
+            v2_integral = 2 * peak**3 / (3 * a)
+        return self.hover_power_w * (duration + self.speed_fraction * v2_integral / self.max_speed_m_s**2)
+
+    def climb_energy_j(self, altitude_m: float, duration_s: float) -> float:
+        """Energy of the climb to ``altitude_m`` taking ``duration_s``: hover plus the climb term."""
+        return self.hover_power_w * (duration_s + self.climb_fraction * altitude_m / self.climb_rate_m_s)
+
+    def hover_energy_j(self, duration_s: float) -> float:
+        """Energy while hovering, turning or descending."""
+        return self.hover_power_w * duration_s

@@ -1,0 +1,115 @@
+"""Upload throughput of ``ofs serve``: 640×480 JPEG frames with their metadata over loopback, 1 and 4 clients.
+
+Target (issue 7): ≥ 100 uploads/s. The phone sends one frame every ~2 s per drone, so the ratio to
+the target is the headroom for a fleet. Every upload is durable (fsync of the frame, its directory
+and the SQLite commit) before the 201. Run:
+
+    .venv/bin/python benchmarks/bench_service.py [--frames 400] [--size 640x480]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from ofs_mission.appsim.client import ServiceClient
+from ofs_mission.appsim.placeholder import noise_jpeg, placeholder_manifest
+from ofs_mission.mission import Mission
+from ofs_mission.service.records import record_to_dict
+
+TARGET_PER_S = 100.0
+AREA = {"type": "Polygon", "coordinates": [[[8.54, 47.37], [8.543, 47.37], [8.543, 47.372], [8.54, 47.372],
+                                           [8.54, 47.37]]]}
+
+
+def start(data: Path) -> tuple[subprocess.Popen, str, str]:
+    """``ofs serve --port 0`` in a subprocess; returns it with its URL and token."""
+    proc = subprocess.Popen([str(Path(sys.executable).with_name("ofs")), "serve", "--data", str(data), "--port", "0"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    for _ in range(300):
+        info = data / "service.json"
+        if info.exists() and json.loads(info.read_text())["pid"] == proc.pid:
+            url = json.loads(info.read_text())["url"]
+            try:
+                httpx.get(url + "/v1/health", timeout=1)
+                return proc, url, (data / "token").read_text().strip()
+            except httpx.TransportError:
+                pass
+        time.sleep(0.1)
+    proc.kill()
+    raise SystemExit("the service did not start")
+
+
+def run(url: str, token: str, survey: str, jobs: list[tuple[dict, bytes]], clients: int) -> float:
+    """Upload ``jobs`` with ``clients`` threads (one connection each); uploads per second."""
+    shares = [jobs[k::clients] for k in range(clients)]
+    failures: list[int] = []
+
+    def worker(share: list[tuple[dict, bytes]]) -> None:
+        with ServiceClient(url, token) as c:
+            for meta, frame in share:
+                status = c.upload(survey, meta, frame).status
+                if status != 201:
+                    failures.append(status)
+
+    threads = [threading.Thread(target=worker, args=(s,)) for s in shares]
+    t0 = time.perf_counter()
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    elapsed = time.perf_counter() - t0
+    if failures:
+        raise SystemExit(f"{len(failures)} uploads failed: {sorted(set(failures))}")
+    return len(jobs) / elapsed
+
+
+def main() -> None:
+    """Start a server, upload with 1 and 4 clients, print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=400)
+    parser.add_argument("--size", default="640x480")
+    args = parser.parse_args()
+    size = tuple(int(v) for v in args.size.split("x"))
+    root = Path(tempfile.mkdtemp(prefix="ofs-bench-"))
+    proc, url, token = start(root / "data")
+    try:
+        with httpx.Client(base_url=url, headers={"Authorization": f"Bearer {token}"}, timeout=60) as c:
+            surveys = [c.post("/v1/surveys", json={"area": AREA, "settings": {"altitude_m": 50}}).json()["id"]
+                       for _ in range(2)]
+            mission = Mission.from_dict(c.get(f"/v1/surveys/{surveys[0]}/mission").json())
+        records = [record_to_dict(r) for r in placeholder_manifest(mission, size_px=size).records]
+        records = (records * (args.frames // len(records) + 1))[: args.frames]
+        records = [{**r, "id": f"{r['id']}-{i}", "file_name": f"f{i}.jpg"} for i, r in enumerate(records)]
+        rng = np.random.default_rng(0)
+        jobs = [(r, noise_jpeg(rng, size)) for r in records]
+        mean_kib = sum(len(f) for _, f in jobs) / len(jobs) / 1024
+        table = Table(title=f"ofs serve uploads: {args.frames} frames {size[0]}×{size[1]} JPEG "
+                            f"(mean {mean_kib:.0f} KiB) + metadata, loopback, durable")
+        for col in ("clients", "uploads/s", "÷ target 100/s", "ms per upload per client"):
+            table.add_column(col, justify="right")
+        for clients, survey in zip((1, 4), surveys, strict=True):
+            rate = run(url, token, survey, jobs, clients)
+            table.add_row(str(clients), f"{rate:.0f}", f"{rate / TARGET_PER_S:.2f}", f"{1000 * clients / rate:.1f}")
+        Console().print(table)
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=10)
+        shutil.rmtree(root, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,148 @@
+"""``reacq_report.json`` (what was selected and why, what it achieves) and ``reacq.png``."""
+
+from __future__ import annotations
+
+import io
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ofs_mission.mission import Mission
+from ofs_mission.reacq.config import ReacqConfig, ReacqLimits
+from ofs_mission.reacq.grouping import DIRECTION_BINS
+from ofs_mission.reacq.metrics import directional_support
+from ofs_mission.reacq.package_select import tour_cost
+from ofs_mission.reacq.support import sample_support
+
+if TYPE_CHECKING:
+    from ofs_mission.reacq.plan import PlanState
+
+SCHEMA = "ofs.reacq_report/1"
+DIRECTIONAL_MAX_SAMPLES = 5000  # the directional measure is O(views²) per sample; skipped above this
+
+
+def _r(x: float, nd: int = 4) -> float:
+    return round(float(x), nd)
+
+
+def support_summary(state: PlanState, cfg: ReacqConfig) -> dict[str, Any]:
+    """Error-weighted mean best-pair (and directional) support of the target samples, before and after."""
+    w_all, before, after, d_before, d_after = [], [], [], [], []
+    n_samples = sum(len(tt.pts) for tt in state.tables.values())
+    directional = n_samples <= DIRECTIONAL_MAX_SAMPLES
+    for t, tt in state.tables.items():
+        w_all.append(tt.w)
+        before.append(state.support_before[t])
+        after.append(sample_support(tt, cfg))
+        if directional:
+            hq0, hu0 = state.history_before[t]
+            args = (cfg.stereo_min_deg, cfg.stereo_max_deg, cfg.kernel_sigma_deg)
+            d_before.append(directional_support(hq0, hu0, tt.normals, *args))
+            d_after.append(directional_support(tt.hq, tt.hu, tt.normals, *args))
+    w = np.concatenate(w_all)
+    out = {"best_pair_before": _r(np.average(np.concatenate(before), weights=w)),
+           "best_pair_after": _r(np.average(np.concatenate(after), weights=w))}
+    if directional:
+        out["directional_before"] = _r(np.average(np.concatenate(d_before), weights=w))
+        out["directional_after"] = _r(np.average(np.concatenate(d_after), weights=w))
+    return out
+
+
+def _coverage_groups(state: PlanState) -> list[dict[str, Any]]:
+    rows = []
+    for t, cs in state.coverage.items():
+        for g, frac in cs.group_fractions().items():
+            rows.append({"task": t, "direction": DIRECTION_BINS[g], "covered_weight_fraction": _r(frac),
+                         "satisfied": frac >= cs.group_weight_fraction - 1e-9})
+    return rows
+
+
+def _targets(state: PlanState, cfg: ReacqConfig) -> list[dict[str, Any]]:
+    out = []
+    for t, tt in state.tables.items():
+        cs, after = state.coverage[t], sample_support(tt, cfg)
+        covered = cs.covered()
+        for p in np.flatnonzero(tt.centre):
+            k = int(tt.target[p])
+            out.append({"id": state.target_ids[k], "task": t, "error": _r(state.targets["error"][k]),
+                        "enu_m": [_r(v, 3) for v in state.targets["pos"][k]],
+                        "best_candidate_score": _r(cs.best[p]), "selected_score": _r(cs.selected[p]),
+                        "covered": bool(covered[p]), "support_before": _r(state.support_before[t][p]),
+                        "support_after": _r(after[p])})
+    return out
+
+
+def build_report(state: PlanState, mission: Mission, limits: ReacqLimits, cfg: ReacqConfig) -> dict[str, Any]:
+    """The report dict (JSON-ready)."""
+    sel = state.selection
+    est_path, est_time = tour_cost(state.order, sel.home_xy, sel.model)
+    s = mission.summary
+    n_rows = sum(len(f.rows) for f in state.families)
+    stages = [e["stage"] for e in sel.log]
+    return {
+        "schema": SCHEMA,
+        "counts": {"regions_in": state.n_regions, "regions_after_merge": int(len(state.merged)),
+                   "duplicates_merged": int(state.merged.sum()), "targets": len(state.target_ids),
+                   "tasks": len(state.tasks), "families": len(state.families), "candidate_strips": n_rows,
+                   "packages": sum(len(f.rows) * (len(f.rows) + 1) // 2 for f in state.families)},
+        "limits": limits.to_dict(), "config": cfg.to_dict(),
+        "selection": {"strips": len(mission.legs), "images": s.image_count,
+                      "coverage_packages": stages.count("coverage"), "support_packages": stages.count("support"),
+                      "accepted": sel.log},
+        "mission": {"image_count": s.image_count, "path_length_m": s.path_length_m,
+                    "flight_time_s": s.flight_time_s, "sortie_count": s.sortie_count},
+        "estimate": {"path_length_m": _r(est_path, 2), "flight_time_s": _r(est_time, 2)},
+        "limits_met": {"max_images": s.image_count <= limits.max_images,
+                       "max_path_m": s.path_length_m <= limits.max_path_m,
+                       "max_time_s": s.flight_time_s <= limits.max_time_s},
+        "coverage": _coverage_groups(state),
+        "support": support_summary(state, cfg),
+        "tasks": [{"index": t.index, "kind": t.kind, "targets": int(len(t.targets)), "extent_m": _r(t.extent_m, 2)}
+                  for t in state.tasks],
+        "targets": _targets(state, cfg),
+    }
+
+
+def render_reacq_png(mission: Mission, report: dict[str, Any], title: str = "") -> bytes:
+    """Targets coloured by predicted error, selected strips by direction, and the transit route."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ofs_mission.mission_plot import DIRECTION_COLOURS
+
+    fig, ax = plt.subplots(figsize=(9, 9), dpi=110)
+    tg = report["targets"]
+    pos = np.array([t["enu_m"] for t in tg]).reshape(-1, 3)
+    sc = ax.scatter(pos[:, 0], pos[:, 1], c=[t["error"] for t in tg], cmap="magma_r", vmin=0, vmax=1, s=40,
+                    edgecolor="black", lw=0.4, zorder=4, label="targets")
+    fig.colorbar(sc, ax=ax, shrink=0.7, label="predicted error")
+    frame = mission.frame
+    home = np.array(frame.to_local(mission.home.lon_deg, mission.home.lat_deg))
+    seen: set[str] = set()
+    for sortie in mission.sorties:
+        route = [home]
+        for leg in mission.sortie_legs(sortie.index):
+            xy = frame.to_local_array(np.array([[lon, lat] for lat, lon in leg.photos]))
+            colour = DIRECTION_COLOURS.get(leg.direction, "#8c564b")
+            ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=2.0, label=None if leg.direction in seen else leg.direction)
+            ax.scatter(xy[:, 0], xy[:, 1], s=6, color=colour, zorder=3)
+            seen.add(leg.direction)
+            route += [xy[0], xy[-1]]
+        r = np.array([*route, home])
+        ax.plot(r[:, 0], r[:, 1], ls="--", color="#777", lw=0.8, zorder=1,
+                label="transit" if sortie.index == 0 else None)
+    ax.scatter([home[0]], [home[1]], marker="*", s=250, color="gold", edgecolor="black", zorder=6, label="home")
+    s = mission.summary
+    ax.set_title(title or f"reacquisition: {len(mission.legs)} strips, {s.image_count} images, "
+                          f"{s.path_length_m:.0f} m, {s.flight_time_s / 60:.1f} min")
+    ax.set_xlabel("east [m]")
+    ax.set_ylabel("north [m]")
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", bbox_inches="tight")
+    plt.close(fig)
+    return buf.getvalue()

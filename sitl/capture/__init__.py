@@ -1,0 +1,1 @@
+"""Capture simulator: render a mission's photos in a synthetic scene, report them as ``ofs.captures/1``."""

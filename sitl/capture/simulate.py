@@ -1,0 +1,255 @@
+"""``simulate_captures``: render every capture of a mission in a scene and write what the app uploads.
+
+CAPTURE_DIR gets the images (``DJI_0001.JPG`` …) and ``captures.json`` (``ofs.captures/1``, noisy
+poses as the drone reports them); ``CAPTURE_DIR/truth/`` gets ``poses.json`` (exact poses, exposure
+applied) and per image ``<stem>.npz`` (depth, normals, triangle and material ids per pixel) plus a
+contact sheet. No production code path may read ``truth/``. Images are rendered and written one at a
+time (in one process, or streamed through a small pool), so memory stays bounded for any image count.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import logging
+import os
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ofs_mission.captures import CaptureCamera, CaptureManifest, CaptureOrigin, CaptureRecord, save_captures
+from ofs_mission.errors import SceneError
+from ofs_mission.fileio import atomic_write_bytes, atomic_write_text
+from ofs_mission.mission import Mission
+from ofs_mission.sitl.capture.sensor import GnssError, PoseNoise, SensorModel, develop, image_motion_px
+from ofs_mission.sitl.capture.shots import Shot
+from ofs_mission.sitl.render.camera import CameraPose, PinholeCamera
+from ofs_mission.sitl.render.raycast import Frame, Lighting, Renderer
+from ofs_mission.sitl.scene.world import Scene
+
+log = logging.getLogger(__name__)
+TRUTH_SCHEMA = "ofs.capture-truth/1"
+DEFAULT_START_S = 1781949600.0  # 2026-06-20T10:00:00Z: fixed, so runs are reproducible
+
+
+@dataclass(frozen=True, kw_only=True)
+class CaptureOptions:
+    """How to render and report: image size, sensor, noise, light, truth output, seed."""
+
+    scale: float = 0.25
+    width_px: int | None = None
+    sensor: SensorModel = field(default_factory=SensorModel)
+    noise: PoseNoise = field(default_factory=PoseNoise)
+    lighting: Lighting = field(default_factory=Lighting)
+    truth_maps: bool = True
+    seed: int = 0
+    start_time_s: float = DEFAULT_START_S
+    threads: int = 0
+    workers: int = 0  # render processes; 0 = auto (2 for large runs)
+
+
+@dataclass(frozen=True)
+class CaptureResult:
+    manifest: CaptureManifest
+    out_dir: Path
+    hit_fractions: tuple[float, ...]
+
+
+def simulate_captures(mission: Mission, scene: Scene, shots: list[Shot], out_dir: Path,
+                      options: CaptureOptions = CaptureOptions(),
+                      progress: Callable[[int], None] | None = None) -> CaptureResult:
+    """Render ``shots`` of ``mission`` in ``scene`` into ``out_dir``; returns the manifest written."""
+    if not shots:
+        raise SceneError("no captures to render (the mission has no photos)")
+    camera = PinholeCamera.from_profile(mission.camera, options.scale, options.width_px)
+    _check_inside(scene, shots)
+    (out_dir / "truth").mkdir(parents=True, exist_ok=True)
+    gnss = GnssError(options.noise, np.random.default_rng(np.random.SeedSequence([options.seed, 0x6175])))
+    names = [f"DJI_{i + 1:04d}.JPG" if len(shots) < 10000 else f"DJI_{i + 1:05d}.JPG" for i in range(len(shots))]
+    poses = [_true_pose(scene, shot) for shot in shots]
+    jobs = [(i, names[i], shots[i], poses[i]) for i in range(len(shots))]
+    workers = options.workers or (1 if len(shots) < 40 else min(2, len(os.sched_getaffinity(0))))
+    records, truths, hits, sheet = [], [], [], []
+    step = max(1, len(shots) // 16)
+    for i, (sha, hit, exposure, thumb) in enumerate(_render_all(jobs, scene, camera, options, out_dir, workers)):
+        shot, pose = shots[i], poses[i]
+        hits.append(hit)
+        rng = np.random.default_rng(np.random.SeedSequence([options.seed, i, 0x9E55]))
+        records.append(_record(i, names[i], shot, pose, scene, camera, mission, gnss, rng, options, sha))
+        truths.append(_truth_entry(names[i], shot, pose, scene, camera, exposure, hit, options.truth_maps))
+        if i % step == 0 and len(sheet) < 16:
+            sheet.append(thumb)
+        if progress:
+            progress(1)
+    manifest = CaptureManifest(
+        origin=CaptureOrigin(lat_deg=mission.home.lat_deg, lon_deg=mission.home.lon_deg,
+                             alt_amsl_m=scene.ground_alt_amsl_m),
+        camera=CaptureCamera(model=mission.camera.name, width_px=camera.width_px, height_px=camera.height_px,
+                             fx_px=camera.fx_px, fy_px=camera.fy_px, cx_px=camera.cx_px, cy_px=camera.cy_px),
+        records=tuple(records), mission=mission.name,
+    )
+    _write_truth(out_dir / "truth", scene, camera, options, truths, sheet)
+    save_captures(manifest, out_dir / "captures.json")
+    return CaptureResult(manifest=manifest, out_dir=out_dir, hit_fractions=tuple(hits))
+
+
+def _render_all(jobs: list[tuple], scene: Scene, camera: PinholeCamera, options: CaptureOptions, out_dir: Path,
+                workers: int) -> Iterator[tuple[str, float, dict, np.ndarray]]:
+    """Render jobs in order, in this process or in ``workers`` spawned processes (bounded in flight)."""
+    init = (scene.mesh, scene.textures, camera, options, out_dir, 1 if workers > 1 else options.threads)
+    if workers <= 1:
+        _init_worker(*init)
+        try:
+            yield from (_render_job(job) for job in jobs)
+        finally:
+            _WORKER.clear()
+        return
+    import multiprocessing as mp
+
+    with mp.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=init) as pool:
+        yield from pool.imap(_render_job, jobs, chunksize=2)
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(mesh: Any, textures: np.ndarray, camera: PinholeCamera, options: CaptureOptions, out_dir: Path,
+                 threads: int) -> None:
+    _WORKER.update(renderer=Renderer(mesh, textures, threads=threads), camera=camera, options=options,
+                   out_dir=out_dir, rays=camera.unit_rays_camera())
+
+
+def _render_job(job: tuple) -> tuple[str, float, dict, np.ndarray]:
+    """Render, develop and write one image (and its truth maps); returns sha256, hit fraction, exposure."""
+    i, name, shot, pose = job
+    w = _WORKER
+    options: CaptureOptions = w["options"]
+    frame = w["renderer"].render(w["camera"], pose, options.lighting, w["rays"], truth=options.truth_maps)
+    rng = np.random.default_rng(np.random.SeedSequence([options.seed, i, 0x1A6E]))
+    blur = _blur(pose, shot, w["camera"], frame, options.sensor)
+    image, exposure = develop(frame.radiance, rng, options.sensor, blur)
+    jpeg = _encode_jpeg(image, options.sensor.jpeg_quality)
+    _write_image(w["out_dir"], name, jpeg, frame, options.truth_maps)
+    return hashlib.sha256(jpeg).hexdigest(), float(np.mean(frame.triangle >= 0)), exposure, image[::2, ::2]
+
+
+def _check_inside(scene: Scene, shots: list[Shot]) -> None:
+    """Refuse a mission that is not over this scene (a wrong anchor renders nothing useful)."""
+    x0, y0, x1, y1 = scene.extent_m
+    m = float(scene.meta.get("margin_m", 0.0))
+    lonlat = np.array([[s.lon_deg, s.lat_deg] for s in shots])
+    xy = scene.frame.to_local_array(lonlat)
+    outside = (xy[:, 0] < x0 - m) | (xy[:, 0] > x1 + m) | (xy[:, 1] < y0 - m) | (xy[:, 1] > y1 + m)
+    if outside.any():
+        far = float(np.max(np.abs(xy[outside])))
+        raise SceneError(
+            f"{int(outside.sum())} of {len(shots)} captures lie outside the scene (up to {far:.0f} m from its "
+            "anchor): plan the mission on the scene's area.geojson")
+
+
+def _true_pose(scene: Scene, shot: Shot) -> CameraPose:
+    x, y = scene.frame.to_local(shot.lon_deg, shot.lat_deg)
+    return CameraPose(position_m=(float(x), float(y), shot.alt_rel_m), heading_deg=shot.heading_deg,
+                      pitch_deg=shot.gimbal_pitch_deg)
+
+
+def _blur(pose: CameraPose, shot: Shot, camera: PinholeCamera, frame: Frame,
+          sensor: SensorModel) -> tuple[float, float]:
+    if not sensor.motion_blur:
+        return (0.0, 0.0)
+    h, w = camera.height_px, camera.width_px
+    centre_t = pose.position_m[2] / max(-np.sin(np.radians(pose.pitch_deg)), 0.2)
+    if frame.depth_m.size:
+        d = frame.depth_m[h // 2, w // 2]
+        centre_t = float(d) if np.isfinite(d) else centre_t
+    return image_motion_px(pose.rotation_wc, np.asarray(shot.velocity_m_s), sensor.shutter_s, camera.fx_px, centre_t)
+
+
+def _record(i: int, name: str, shot: Shot, pose: CameraPose, scene: Scene, camera: PinholeCamera,
+            mission: Mission, gnss: GnssError, rng: np.random.Generator, options: CaptureOptions,
+            sha256: str) -> CaptureRecord:
+    """What the drone reports: the true pose plus GNSS, barometer and attitude noise."""
+    n = options.noise
+    err = gnss.sample(shot.time_s)
+    x, y, z = pose.position_m
+    lon, lat = scene.frame.to_wgs84(x + err[0], y + err[1])
+    heading = (shot.heading_deg + rng.normal(0.0, n.heading_sigma_deg)) % 360.0
+    yaw = (shot.heading_deg + rng.normal(0.0, n.gimbal_sigma_deg)) % 360.0
+    pitch = float(np.clip(shot.gimbal_pitch_deg + rng.normal(0.0, n.gimbal_sigma_deg), -90.0, 30.0))
+    photo = shot.photo_index if shot.photo_index is not None else i
+    return CaptureRecord(
+        id=f"S{shot.sortie:02d}-L{shot.leg:03d}-P{photo:04d}", file_name=name,
+        timestamp_s=round(options.start_time_s + shot.time_s, 3), sortie=shot.sortie, leg=shot.leg,
+        photo_index=shot.photo_index, lat_deg=round(float(lat), 9), lon_deg=round(float(lon), 9),
+        alt_m=round(scene.ground_alt_amsl_m + z + float(err[2]), 3),
+        alt_rel_m=round(z + float(rng.normal(0.0, n.baro_sigma_m)), 3),
+        heading_deg=round(float(heading), 3), gimbal_pitch_deg=round(pitch, 3), gimbal_yaw_deg=round(float(yaw), 3),
+        camera_model=mission.camera.name, width_px=camera.width_px, height_px=camera.height_px,
+        fx_px=camera.fx_px, fy_px=camera.fy_px, cx_px=camera.cx_px, cy_px=camera.cy_px,
+        sha256=sha256,
+    )
+
+
+def _truth_entry(name: str, shot: Shot, pose: CameraPose, scene: Scene, camera: PinholeCamera,
+                 exposure: dict, hit_fraction: float, maps: bool) -> dict[str, Any]:
+    lon, lat = scene.frame.to_wgs84(pose.position_m[0], pose.position_m[1])
+    return {
+        "file_name": name, "time_s": shot.time_s, "sortie": shot.sortie, "leg": shot.leg,
+        "photo_index": shot.photo_index, "position_m": list(pose.position_m),
+        "lat_deg": float(lat), "lon_deg": float(lon), "alt_amsl_m": scene.ground_alt_amsl_m + pose.position_m[2],
+        "heading_deg": pose.heading_deg, "pitch_deg": pose.pitch_deg, "roll_deg": 0.0,
+        "world_to_camera": pose.world_to_camera().round(12).tolist(), "K": camera.matrix.tolist(),
+        "exposure": exposure, "hit_fraction": hit_fraction,
+        "maps": f"{Path(name).stem}.npz" if maps else None,
+    }
+
+
+def _encode_jpeg(image: np.ndarray, quality: int) -> bytes:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(image).save(buf, format="JPEG", quality=quality)
+    return buf.getvalue()
+
+
+def _write_image(out_dir: Path, name: str, jpeg: bytes, frame: Frame, maps: bool) -> None:
+    atomic_write_bytes(out_dir / name, jpeg)
+    if maps:
+        buf = io.BytesIO()
+        np.savez_compressed(buf, depth_m=frame.depth_m, triangle=frame.triangle, material=frame.material,
+                            normal=np.round(frame.normal * 127).astype(np.int8), sunlit=frame.sunlit)
+        atomic_write_bytes(out_dir / "truth" / f"{Path(name).stem}.npz", buf.getvalue())
+
+
+def _write_truth(truth_dir: Path, scene: Scene, camera: PinholeCamera, options: CaptureOptions,
+                 truths: list[dict], sheet: list[np.ndarray]) -> None:
+    doc = {
+        "schema": TRUTH_SCHEMA, "scene_hash": scene.meta.get("hash"), "scene_seed": scene.meta.get("seed"),
+        "anchor": scene.meta["anchor"], "frame": "scene local ENU (x east, y north, z up from the anchor)",
+        "camera_convention": "OpenCV: x right, y down, z forward; world_to_camera = [R | -R C]",
+        "camera": {"width_px": camera.width_px, "height_px": camera.height_px, "K": camera.matrix.tolist()},
+        "sensor": options.sensor.to_dict(), "noise": options.noise.to_dict(),
+        "lighting": {"sun_azimuth_deg": options.lighting.sun_azimuth_deg,
+                     "sun_elevation_deg": options.lighting.sun_elevation_deg, "shadows": options.lighting.shadows},
+        "maps_encoding": {"depth_m": "float32 z-depth, inf = sky", "triangle": "int32 mesh triangle, -1 = sky",
+                          "material": "uint8 material id, 0 = sky", "normal": "int8 outward normal x 127",
+                          "sunlit": "bool"},
+        "images": truths,
+    }
+    atomic_write_text(truth_dir / "poses.json", json.dumps(doc, indent=1) + "\n")
+    if sheet:
+        from PIL import Image
+
+        cols = min(4, len(sheet))
+        rows = -(-len(sheet) // cols)
+        h, w = sheet[0].shape[:2]
+        canvas = np.zeros((rows * h, cols * w, 3), np.uint8)
+        for k, img in enumerate(sheet):
+            canvas[(k // cols) * h:(k // cols + 1) * h, (k % cols) * w:(k % cols + 1) * w] = img
+        buf = io.BytesIO()
+        Image.fromarray(canvas).save(buf, format="PNG")
+        atomic_write_bytes(truth_dir / "contact_sheet.png", buf.getvalue())

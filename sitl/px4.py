@@ -1,0 +1,284 @@
+"""Fly one sortie in PX4 SITL with the built-in SIH quadrotor (no Gazebo), and record what it did.
+
+Following PX4 v1.16's SITL behaviour (see shared/reference/survey-planning.md): the build directory
+``build/px4_sitl_default`` holds ``bin/px4`` and ``etc/``; we start ``bin/px4 -d`` from its ``rootfs/``
+with ``PX4_SIMULATOR=sihsim PX4_SIM_MODEL=sihsim_quadx``, home at the mission's home
+(``PX4_HOME_LAT/LON/ALT``), an optional lockstep speed-up (``PX4_SIM_SPEED_FACTOR``, ≤ 10 on 2 cores)
+and the survey's parameters as ``PX4_PARAM_<NAME>``. The mission goes up on the GCS link (UDP 14550)
+through our MAVLink adapter; telemetry (``CAMERA_TRIGGER`` only appears there) is recorded on the API
+link (UDP 14540), which also arms and starts the mission. The PX4 process we started is always stopped
+(SIGTERM, then SIGKILL), whatever happens.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import socket
+import subprocess
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ofs_mission.errors import SitlError
+from ofs_mission.mission import Mission
+from ofs_mission.sitl.flightlog import SortieFlight
+from ofs_mission.sitl.px4_telemetry import RECORDED_TYPES, Telemetry, telemetry_to_flight
+
+log = logging.getLogger(__name__)
+
+GCS_PORT, API_PORT = 14550, 14540  # where PX4 instance 0 sends its GCS and API links
+PX4_LOCAL_PORTS = (18570, 14580, 14280, 13030)  # what PX4 instance 0 binds: GCS, API, payload, gimbal links
+PX4_SITL_ENV = "PX4_SITL_DIR"
+MAX_SPEED_FACTOR = 10.0  # 20× fails preflight checks on 2 cores
+MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_MISSION_START = 400, 300
+MAV_SYS_STATUS_PREARM_CHECK = 0x10000000
+SETTLE_S = 8.0  # without a pre-arm bit: positions for this long, then try to arm
+ARM_ATTEMPTS = 10  # arming is retried every 2 s while pre-arm checks still fail
+ProgressFn = Callable[[str], None]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Px4Options:
+    """Where PX4 is and how to run it."""
+
+    build_dir: Path
+    speed_factor: float = 1.0
+    ready_timeout_s: float = 90.0  # wall seconds until the vehicle is ready to arm
+    flight_timeout_factor: float = 2.0  # give up after this × the planned flight time (simulated seconds)
+
+    def __post_init__(self) -> None:
+        if not 0.1 <= self.speed_factor <= MAX_SPEED_FACTOR:
+            raise SitlError(f"PX4 speed factor must be in [0.1, {MAX_SPEED_FACTOR:g}], got {self.speed_factor:g}")
+
+
+def find_px4_build(path: str | Path | None = None, env: Mapping[str, str] = os.environ) -> Path:
+    """The PX4 SITL build directory from ``--px4 DIR`` or ``$PX4_SITL_DIR`` (a PX4 tree or its build dir)."""
+    given = path or env.get(PX4_SITL_ENV)
+    if not given:
+        raise SitlError(f"no PX4 SITL build given: pass --px4 DIR or set {PX4_SITL_ENV}")
+    root = Path(given).expanduser().resolve()
+    for candidate in (root, root / "build" / "px4_sitl_default"):
+        if (candidate / "bin" / "px4").is_file() and (candidate / "etc").is_dir():
+            return candidate
+    raise SitlError(f"{root} is not a PX4 SITL build (no bin/px4 and etc/ there or in build/px4_sitl_default); "
+                    "build it with `make px4_sitl_default` in PX4-Autopilot")
+
+
+def px4_parameters(mission: Mission) -> dict[str, str]:
+    """Boot parameters for a survey: camera trigger, gimbal from MAVLink, altitudes and the drone's limits."""
+    cam, alt = mission.camera, mission.settings.altitude_m
+    transit = min(mission.settings.transit_speed_m_s or cam.max_speed_m_s, cam.max_speed_m_s)
+    params = {
+        "TRIG_MODE": 4,  # distance-based camera trigger, driven by DO_SET_CAM_TRIGG_DIST in the mission
+        "TRIG_INTERFACE": 3,  # MAVLink: CAMERA_TRIGGER messages
+        "MNT_MODE_IN": 4, "MNT_MODE_OUT": 2,  # gimbal manager fed by MAVLink, emulated gimbal device
+        "MIS_TAKEOFF_ALT": alt, "RTL_RETURN_ALT": alt, "RTL_DESCEND_ALT": alt, "RTL_LAND_DELAY": 0,
+        "MPC_XY_VEL_MAX": max(cam.max_speed_m_s, transit), "MPC_XY_CRUISE": transit,
+        "MPC_ACC_HOR": cam.max_accel_m_s2, "MPC_YAWRAUTO_MAX": cam.max_yaw_rate_deg_s,
+        "MPC_Z_V_AUTO_UP": cam.climb_rate_m_s, "MPC_Z_V_AUTO_DN": cam.descent_rate_m_s,
+        "COM_RCL_EXCEPT": 4, "NAV_DLL_ACT": 0,  # no RC and no GCS link loss action in a dry run
+    }
+    return {k: f"{v:g}" if isinstance(v, float) else str(v) for k, v in params.items()}
+
+
+def px4_environment(mission: Mission, speed_factor: float = 1.0,
+                    base: Mapping[str, str] = os.environ) -> dict[str, str]:
+    """The environment PX4 starts with: SIH model, home at the mission's home, speed-up, parameters."""
+    env = {k: v for k, v in base.items() if not k.startswith("PX4_PARAM_")}
+    env.update({
+        "PX4_SIMULATOR": "sihsim", "PX4_SIM_MODEL": "sihsim_quadx",
+        "PX4_HOME_LAT": f"{mission.home.lat_deg:.9f}", "PX4_HOME_LON": f"{mission.home.lon_deg:.9f}",
+        "PX4_HOME_ALT": f"{mission.home.alt_amsl_m:.3f}", "PX4_SIM_SPEED_FACTOR": f"{speed_factor:g}",
+    })
+    env.update({f"PX4_PARAM_{k}": v for k, v in px4_parameters(mission).items()})
+    return env
+
+
+def px4_command(build_dir: Path) -> tuple[list[str], Path]:
+    """(argv, working directory): ``bin/px4 -d <build>/etc`` run from ``<build>/rootfs``."""
+    build_dir = Path(build_dir).resolve()
+    return [str(build_dir / "bin" / "px4"), "-d", str(build_dir / "etc")], build_dir / "rootfs"
+
+
+def busy_udp_ports(ports: tuple[int, ...] = (*PX4_LOCAL_PORTS, GCS_PORT, API_PORT)) -> list[int]:
+    """The UDP ports among ``ports`` that something already holds (another SITL, a ground station)."""
+    busy = []
+    for port in ports:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            try:
+                sock.bind(("0.0.0.0", port))
+            except OSError:
+                busy.append(port)
+    return busy
+
+
+def fresh_vehicle(rootfs: Path) -> None:
+    """Delete stored parameters and mission storage so PX4 boots a fresh vehicle."""
+    rootfs.mkdir(parents=True, exist_ok=True)
+    for path in [*rootfs.glob("parameters*.bson"), rootfs / "dataman"]:
+        if path.is_file():
+            path.unlink()
+
+
+class Px4Process:
+    """The PX4 process we started; ``with`` guarantees it is stopped."""
+
+    def __init__(self, options: Px4Options, mission: Mission, log_path: Path,
+                 ports: tuple[int, ...] = (*PX4_LOCAL_PORTS, GCS_PORT, API_PORT)) -> None:
+        self.options, self.mission, self.log_path, self.ports = options, mission, log_path, ports
+        self.proc: subprocess.Popen[bytes] | None = None
+
+    def __enter__(self) -> Px4Process:
+        busy = busy_udp_ports(self.ports)
+        if busy:
+            raise SitlError(f"UDP port(s) {', '.join(map(str, busy))} are in use: is another PX4 SITL or a "
+                            "ground station running? Stop it first")
+        argv, cwd = px4_command(self.options.build_dir)
+        fresh_vehicle(cwd)
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.log_path, "wb") as out:
+            self.proc = subprocess.Popen(argv, cwd=cwd, env=px4_environment(self.mission, self.options.speed_factor),
+                                         stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
+                                         start_new_session=True)
+        log.info("started PX4 (pid %d), log %s", self.proc.pid, self.log_path)
+        return self
+
+    def alive(self) -> bool:
+        """True while the PX4 process runs."""
+        return self.proc is not None and self.proc.poll() is None
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def stop(self, grace_s: float = 10.0) -> None:
+        """SIGTERM the process group we started, SIGKILL it after ``grace_s``."""
+        if self.proc is None or self.proc.poll() is not None:
+            return
+        for sig, wait_s in ((signal.SIGTERM, grace_s), (signal.SIGKILL, 5.0)):
+            try:
+                os.killpg(self.proc.pid, sig)
+            except ProcessLookupError:
+                return
+            try:
+                self.proc.wait(timeout=wait_s)
+                return
+            except subprocess.TimeoutExpired:
+                continue
+
+
+def fly_px4(mission: Mission, sortie_index: int, options: Px4Options, work_dir: Path,
+            progress: ProgressFn | None = None) -> SortieFlight:
+    """Boot PX4 SITL, upload sortie ``sortie_index``, fly it and return the recorded flight."""
+    from pymavlink import mavutil
+
+    from ofs_mission.adapters.mavlink.items import mission_items
+    from ofs_mission.adapters.mavlink.transport import upload
+
+    say = progress or (lambda _msg: None)
+    items = mission_items(mission, sortie_index, firmware="px4")
+    with Px4Process(options, mission, work_dir / f"px4_sortie{sortie_index}.log") as px4:
+        conn = mavutil.mavlink_connection(f"udpin:0.0.0.0:{API_PORT}", source_system=254, source_component=190)
+        try:
+            conn.setup_logfile(str(work_dir / f"telemetry_sortie{sortie_index}.tlog"))
+            say("waiting for PX4 to be ready to arm")
+            _wait_ready(conn, px4, options.ready_timeout_s)
+            say(f"uploading {len(items)} mission items")
+            upload(f"udpin:0.0.0.0:{GCS_PORT}", items, backend="pymavlink", timeout_s=10.0)
+            tel = Telemetry()
+            _arm_and_start(conn, tel)
+            limit_s = options.flight_timeout_factor * mission.sorties[sortie_index].flight_time_s + 120.0
+            _record(conn, px4, tel, limit_s / options.speed_factor, say)
+        finally:
+            conn.close()
+    flight = telemetry_to_flight(tel, mission, sortie_index)
+    if not tel.landed:
+        flight.completed = False
+        flight.notes.append(f"no landing within {limit_s:.0f} simulated seconds")
+    return flight
+
+
+def _wait_ready(conn: Any, px4: Px4Process, timeout_s: float) -> None:
+    """Wait for the vehicle's heartbeat and position, then for its pre-arm check bit (SYS_STATUS) where it
+    reports one, else for ``SETTLE_S`` of positions (SIH is ready to arm about 6 s after start)."""
+    deadline = time.monotonic() + timeout_s
+    first_pos: float | None = None
+    while time.monotonic() < deadline:
+        if not px4.alive():
+            raise SitlError(f"PX4 exited during start-up; see {px4.log_path}")
+        _heartbeat(conn)
+        m = conn.recv_match(type=["SYS_STATUS", "GLOBAL_POSITION_INT", "HEARTBEAT"], blocking=True, timeout=0.5)
+        if m is None:
+            continue
+        kind = m.get_type()
+        if kind == "HEARTBEAT" and m.autopilot != 8 and conn.target_system == 0:
+            conn.target_system, conn.target_component = m.get_srcSystem(), m.get_srcComponent()
+        if kind == "GLOBAL_POSITION_INT" and first_pos is None:
+            first_pos = time.monotonic()
+        if first_pos is None or conn.target_system == 0:
+            continue
+        if kind == "SYS_STATUS" and m.onboard_control_sensors_present & MAV_SYS_STATUS_PREARM_CHECK:
+            if m.onboard_control_sensors_health & MAV_SYS_STATUS_PREARM_CHECK:
+                return
+        elif time.monotonic() - first_pos >= SETTLE_S:
+            return
+    raise SitlError(f"PX4 was not ready to arm within {timeout_s:g} s; see {px4.log_path}")
+
+
+_LAST_HEARTBEAT = {"at": 0.0}
+
+
+def _heartbeat(conn: Any) -> None:
+    """Our 1 Hz GCS heartbeat, so PX4 keeps its link to us."""
+    now = time.monotonic()
+    if now - _LAST_HEARTBEAT["at"] >= 1.0:
+        conn.mav.heartbeat_send(6, 8, 0, 0, 0)  # MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID
+        _LAST_HEARTBEAT["at"] = now
+
+
+def _command(conn: Any, tel: Telemetry, command: int, *params: float) -> None:
+    """COMMAND_LONG and its COMMAND_ACK; a refusal is a SitlError."""
+    p = list(params) + [0.0] * (7 - len(params))
+    conn.mav.command_long_send(conn.target_system, conn.target_component, command, 0, *p)
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline:
+        m = conn.recv_match(blocking=True, timeout=0.5)
+        if m is None:
+            continue
+        tel.add(m)
+        if m.get_type() == "COMMAND_ACK" and m.command == command:
+            if m.result not in (0, 5):  # MAV_RESULT_ACCEPTED, MAV_RESULT_IN_PROGRESS
+                raise SitlError(f"PX4 refused command {command} (MAV_RESULT {m.result})")
+            return
+    raise SitlError(f"PX4 did not acknowledge command {command}")
+
+
+def _arm_and_start(conn: Any, tel: Telemetry) -> None:
+    """Arm (retrying while pre-arm checks settle), then start the mission from its first item."""
+    for attempt in range(1, ARM_ATTEMPTS + 1):
+        try:
+            _command(conn, tel, MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+            break
+        except SitlError:
+            if attempt == ARM_ATTEMPTS:
+                raise
+            time.sleep(2.0)
+    _command(conn, tel, MAV_CMD_MISSION_START, 0.0, 0.0)
+
+
+def _record(conn: Any, px4: Px4Process, tel: Telemetry, wall_limit_s: float, say: ProgressFn) -> None:
+    """Record until the vehicle has landed (or disarmed) after flying, PX4 exits, or the time runs out."""
+    deadline = time.monotonic() + wall_limit_s
+    reached = -1
+    while time.monotonic() < deadline and px4.alive() and not tel.landed:
+        _heartbeat(conn)
+        m = conn.recv_match(type=list(RECORDED_TYPES), blocking=True, timeout=0.5)
+        if m is None:
+            continue
+        tel.add(m)
+        if m.get_type() == "MISSION_ITEM_REACHED" and m.seq != reached:
+            reached = m.seq
+            say(f"mission item {reached} reached")

@@ -1,0 +1,1 @@
+"""CPU ray-cast rendering of synthetic scenes (open3d RaycastingScene)."""

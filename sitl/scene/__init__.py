@@ -1,0 +1,1 @@
+"""Procedural urban scenes: seeded layout, textured mesh, ground-truth metadata."""

@@ -1,0 +1,99 @@
+"""Mission items: PX4's frame rules, camera triggers per leg, detours as plain waypoints."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from ofs_mission.adapters.mavlink import items as mi
+from ofs_mission.adapters.route import sortie_route, transit_speed_m_s
+from ofs_mission.errors import MissionFormatError
+
+POSITIONAL = {mi.NAV_WAYPOINT, mi.NAV_TAKEOFF}
+
+
+@pytest.mark.parametrize("firmware", ["px4", "ardupilot"])
+def test_frames_follow_px4_rules(mav_mission, firmware):
+    items = mi.mission_items(mav_mission, 0, firmware)
+    body = items[1:] if firmware == "ardupilot" else items
+    assert [it.seq for it in items] == list(range(len(items)))
+    for it in body:
+        expected = mi.FRAME_GLOBAL_RELATIVE_ALT_INT if it.command in POSITIONAL else mi.FRAME_MISSION
+        assert it.frame == expected, it
+    assert body[0].command == mi.NAV_TAKEOFF
+    assert items[-1].command == mi.NAV_RETURN_TO_LAUNCH and items[-1].frame == mi.FRAME_MISSION
+    if firmware == "ardupilot":
+        assert (items[0].command, items[0].frame) == (mi.NAV_WAYPOINT, mi.FRAME_GLOBAL)
+        assert items[0].x == round(mav_mission.home.lat_deg * 1e7)
+
+
+def test_distance_triggers_bracket_every_leg(mav_mission):
+    items = mi.mission_items(mav_mission, 0)
+    legs = mav_mission.sortie_legs(0)
+    starts = [k for k, it in enumerate(items) if it.command == mi.DO_SET_CAM_TRIGG_DIST and it.param1 > 0]
+    stops = [k for k, it in enumerate(items) if it.command == mi.DO_SET_CAM_TRIGG_DIST and it.param1 == 0]
+    assert len(starts) == len(stops) == len(legs)
+    for leg, a, b in zip(legs, starts, stops, strict=True):
+        assert items[a].param1 == pytest.approx(leg.capture.distance_m, rel=1e-6)
+        assert items[a].param3 == 1.0  # first photo at the strip entry (ArduPilot #13779)
+        navs = [it for it in items[a:b] if it.command == mi.NAV_WAYPOINT]
+        assert len(navs) == 1  # exactly the exit waypoint is flown while triggering
+        assert navs[0].x == round(leg.waypoints[-1].lat_deg * 1e7)
+        assert navs[0].y == round(leg.waypoints[-1].lon_deg * 1e7)
+        entry = items[a - 2] if items[a - 1].command == mi.DO_CHANGE_SPEED else items[a - 1]
+        assert entry.command == mi.NAV_WAYPOINT and entry.x == round(leg.waypoints[0].lat_deg * 1e7)
+        speed = next(it for it in reversed(items[:a]) if it.command == mi.DO_CHANGE_SPEED)
+        assert (speed.param1, speed.param3) == (1.0, -1.0)
+        assert speed.param2 == pytest.approx(leg.speed_m_s, rel=1e-6)
+
+
+def test_interval_legs_use_image_capture(dji_mission):
+    items = mi.mission_items(dji_mission, 0)
+    starts = [it for it in items if it.command == mi.IMAGE_START_CAPTURE]
+    stops = [it for it in items if it.command == mi.IMAGE_STOP_CAPTURE]
+    legs = dji_mission.sortie_legs(0)
+    assert len(starts) == len(stops) == len(legs)
+    assert [s.param2 for s in starts] == pytest.approx([leg.capture.interval_s for leg in legs], rel=1e-6)
+    assert not any(it.command == mi.DO_SET_CAM_TRIGG_DIST for it in items)
+
+
+def test_detours_are_plain_waypoints_without_capture(mav_mission):
+    s = 0
+    route = sortie_route(mav_mission, s)
+    detours = [p for p in route if p.role in ("approach", "return")]
+    assert detours, "the fixture's no-fly hole should force approach detours"
+    items = mi.mission_items(mav_mission, s)
+    capturing = False
+    for it in items:
+        if it.command == mi.DO_SET_CAM_TRIGG_DIST:
+            capturing = it.param1 > 0
+        if it.command == mi.NAV_WAYPOINT and capturing:
+            assert any(it.x == round(p.waypoint.lat_deg * 1e7) and p.role == "exit" for p in route)
+    navs = [(it.x, it.y) for it in items if it.command == mi.NAV_WAYPOINT]
+    expected = [(round(p.waypoint.lat_deg * 1e7), round(p.waypoint.lon_deg * 1e7)) for p in route]
+    assert navs == expected  # every route point once, in order
+
+
+def test_gimbal_command_per_firmware(dji_mission):
+    px4 = [it for it in mi.mission_items(dji_mission, 0, "px4") if it.command == mi.DO_GIMBAL_MANAGER_PITCHYAW]
+    apm = [it for it in mi.mission_items(dji_mission, 0, "ardupilot") if it.command == mi.DO_MOUNT_CONTROL]
+    pitches = sorted({leg.gimbal_pitch_deg for leg in dji_mission.sortie_legs(0)})
+    assert len(px4) == len(apm) >= len(pitches)
+    assert sorted({it.param1 for it in px4}) == pytest.approx(pitches)
+    assert all(it.x == mi.GIMBAL_FLAGS_ROLL_PITCH_LOCK and math.isnan(it.param3) for it in px4)
+    assert all(it.z == mi.MOUNT_MODE_MAVLINK_TARGETING for it in apm)
+
+
+def test_headings_and_transit_speed(mav_mission):
+    items = mi.mission_items(mav_mission, 0)
+    assert all(0.0 <= it.param4 < 360.0 for it in items if it.command == mi.NAV_WAYPOINT)
+    speeds = {round(it.param2, 3) for it in items if it.command == mi.DO_CHANGE_SPEED}
+    assert round(mi.f32(transit_speed_m_s(mav_mission)), 3) in speeds
+
+
+def test_bad_sortie_and_firmware(mav_mission):
+    with pytest.raises(MissionFormatError, match="sortie 9 does not exist"):
+        mi.mission_items(mav_mission, 9)
+    with pytest.raises(MissionFormatError, match="firmware"):
+        mi.mission_items(mav_mission, 0, "inav")

@@ -1,0 +1,111 @@
+"""The stage function end to end on the synthetic box world, and the ``ofs reacquire`` CLI."""
+
+import json
+
+import jsonschema
+import numpy as np
+import pytest
+
+from ofs_mission.cli import main
+from ofs_mission.mission import SCHEMA_PATH, Mission
+from ofs_mission.reacq.config import ReacqLimits
+from ofs_mission.reacq.plan import plan_reacquisition
+from ofs_mission.reacq.surface import load_surface, write_surface
+from ofs_mission.reacq.targets import TargetSet, save_targets
+
+
+def test_mission_is_a_valid_reacquisition_mission(planned):
+    mission, _ = planned
+    data = json.loads(json.dumps(mission.to_dict()))
+    jsonschema.validate(data, json.loads(SCHEMA_PATH.read_text()))
+    assert Mission.from_dict(data) == mission
+    assert mission.legs and all(leg.kind == "reacquisition" and leg.photo_count >= 3 for leg in mission.legs)
+    assert all(15.0 <= w.alt_rel_m <= 120.0 for leg in mission.legs for w in leg.waypoints)
+    assert mission.summary.image_count == sum(s.image_count for s in mission.sorties)
+
+
+def test_limits_hold_and_support_improves(planned):
+    mission, report = planned
+    assert mission.summary.image_count <= 150
+    assert all(report["limits_met"].values())
+    sup = report["support"]
+    assert sup["best_pair_after"] > sup["best_pair_before"] + 0.3
+    assert sup["directional_after"] > 2 * sup["directional_before"]
+    assert report["counts"]["targets"] == 24 and report["counts"]["regions_in"] == 30
+
+
+def test_coverage_groups_reach_95_percent(planned):
+    _, report = planned
+    assert report["coverage"], "no region–direction groups"
+    assert all(g["covered_weight_fraction"] >= 0.95 for g in report["coverage"])
+    stages = [e["stage"] for e in report["selection"]["accepted"]]
+    assert stages[0] == "coverage" and stages == sorted(stages)  # coverage first, then support
+
+
+def test_targets_are_the_24_largest_errors(planned, targets):
+    _, report = planned
+    top = sorted((r.error for r in targets.regions), reverse=True)[:24]
+    assert sorted((t["error"] for t in report["targets"]), reverse=True) == pytest.approx(top, abs=1e-4)
+
+
+def test_duplicates_from_another_chunk_are_merged(targets, captures, world, camera):
+    dup = [r.__class__(**{**r.__dict__, "id": f"{r.id}-c1", "chunk": 1, "error": r.error * 0.5})
+           for r in targets.regions[:5]]
+    twice = TargetSet(origin=targets.origin, regions=targets.regions[:8] + tuple(dup))
+    _, report = plan_reacquisition(twice, captures, world, camera, ReacqLimits(n_targets=8, max_images=40))
+    assert report["counts"]["duplicates_merged"] == 5
+    assert {t["id"] for t in report["targets"]} == {r.id for r in targets.regions[:8]}
+    assert report["mission"]["image_count"] <= 40
+
+
+def test_reacquisition_mission_exports_unchanged(planned):
+    from ofs_mission.adapters.export import export_mission
+
+    mission, _ = planned
+    plan = json.loads(export_mission(mission, "plan", 0))
+    assert plan["fileType"] == "Plan"
+
+
+@pytest.fixture
+def inputs(tmp_path, targets, captures, world):
+    from ofs_mission.captures import save_captures
+
+    save_targets(targets, tmp_path / "targets.json")
+    save_captures(captures, tmp_path / "captures.json")
+    write_surface(world, tmp_path / "surface_samples.ply")
+    return tmp_path
+
+
+def test_surface_ply_round_trip(inputs, world):
+    back = load_surface(inputs / "surface_samples.ply")
+    assert np.allclose(back.points, world.points) and np.allclose(back.normals, world.normals)
+
+
+def test_cli_writes_mission_report_and_picture(inputs, capsys):
+    out = inputs / "out"
+    code = main(["reacquire", str(inputs / "targets.json"), "--captures", str(inputs / "captures.json"),
+                 "--surface", str(inputs / "surface_samples.ply"), "--camera", "mini4pro", "--targets", "10",
+                 "--max-images", "60", "-o", str(out), "--json"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["mission"]["image_count"] <= 60 and summary["counts"]["targets"] == 10
+    assert {p.name for p in out.iterdir()} == {"mission.json", "mission.geojson", "reacq_report.json", "reacq.png"}
+    assert (out / "reacq.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert json.loads((out / "reacq_report.json").read_text())["schema"] == "ofs.reacq_report/1"
+
+
+@pytest.mark.parametrize("patch, message", [
+    ({"targets": "bad.json"}, "targets"),
+    ({"surface": "missing.ply"}, "no such surface"),
+    ({"max": "0"}, "max images"),
+])
+def test_cli_bad_input_is_one_line_and_writes_nothing(inputs, capsys, patch, message):
+    (inputs / "bad.json").write_text('{"schema": "ofs.targets/1", "origin": {}, "regions": []}')
+    out = inputs / "out_bad"
+    args = ["reacquire", str(inputs / patch.get("targets", "targets.json")),
+            "--captures", str(inputs / "captures.json"), "--surface", str(inputs / patch.get("surface", "surface_samples.ply")),
+            "--max-images", patch.get("max", "60"), "-o", str(out)]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error:") and message in err and "\n" not in err
+    assert not out.exists()

@@ -1,0 +1,139 @@
+"""The renderer against geometry worked out by hand: a 10 m box on a ground plane."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from shapely.geometry import MultiPoint, Point
+
+from ofs_mission.geo.footprint import camera_axes
+from ofs_mission.sitl.capture.sensor import SensorModel, develop, image_motion_px
+from ofs_mission.sitl.render.camera import CameraPose, PinholeCamera
+from ofs_mission.sitl.render.raycast import Lighting, Renderer
+from ofs_mission.sitl.scene.materials import make_textures, material_id
+from ofs_mission.sitl.scene.mesh import Box, MeshBuilder
+
+CAMERA = PinholeCamera(width_px=320, height_px=240, fx_px=200.0, fy_px=200.0, cx_px=160.0, cy_px=120.0)
+BOX = Box(-5.0, -5.0, 5.0, 5.0, 0.0, 10.0)
+ROOF, WALL, GROUND = material_id("concrete"), material_id("plaster"), material_id("asphalt")
+
+
+@pytest.fixture(scope="module")
+def renderer() -> Renderer:
+    mb = MeshBuilder()
+    mb.ground_rect(-200, -200, 200, 200, GROUND)
+    mb.box(BOX, WALL, ROOF)
+    return Renderer(mb.build(), make_textures(0))
+
+
+def _project(point: np.ndarray, centre: np.ndarray, heading: float, pitch: float) -> tuple[float, float]:
+    """Independent pinhole projection from the planner's camera axes."""
+    forward, right, up = camera_axes(heading, pitch)
+    rel = np.asarray(point, float) - centre
+    z = rel @ forward
+    return (CAMERA.cx_px + CAMERA.fx_px * (rel @ right) / z, CAMERA.cy_px + CAMERA.fy_px * (rel @ -up) / z)
+
+
+def test_capture_render_nadir_box_roof_edges_within_one_pixel(renderer):
+    frame = renderer.render(CAMERA, CameraPose(position_m=(0.0, 0.0, 50.0), heading_deg=0.0, pitch_deg=-90.0),
+                            Lighting())
+    roof = frame.material == ROOF
+    # roof at 40 m depth: ±5 m → ±25 px around the centre, north up, east right
+    ne = _project(np.array([5.0, 5.0, 10.0]), np.array([0.0, 0.0, 50.0]), 0.0, -90.0)
+    assert ne == pytest.approx((185.0, 95.0), abs=1e-9)
+    assert abs(int(roof[120].sum()) - 50) <= 1 and abs(int(roof[:, 160].sum()) - 50) <= 1
+    for (cx, cy) in [(185, 95), (135, 95), (135, 145), (185, 145)]:
+        inward = (cx - 2 if cx > 160 else cx + 1, cy + 1 if cy < 120 else cy - 2)
+        outward = (cx + 1 if cx > 160 else cx - 2, cy - 2 if cy < 120 else cy + 1)
+        assert roof[inward[1], inward[0]] and not roof[outward[1], outward[0]]
+    assert np.allclose(frame.depth_m[roof], 40.0, atol=1e-3)
+    ground = frame.material == GROUND
+    assert np.allclose(frame.depth_m[ground], 50.0, atol=1e-3)
+    assert np.allclose(frame.normal[roof], [0, 0, 1])
+
+
+def test_capture_render_oblique_silhouette_and_ground_depth(renderer):
+    centre, heading, pitch = np.array([3.0, -60.0, 40.0]), 10.0, -30.0
+    frame = renderer.render(CAMERA, CameraPose(position_m=tuple(centre), heading_deg=heading, pitch_deg=pitch),
+                            Lighting())
+    corners = [(x, y, z) for x in (BOX.x0, BOX.x1) for y in (BOX.y0, BOX.y1) for z in (BOX.z0, BOX.z1)]
+    hull = MultiPoint([_project(np.array(c), centre, heading, pitch) for c in corners]).convex_hull
+    box_mask = np.isin(frame.material, [ROOF, WALL])
+    checked = 0
+    for v in range(CAMERA.height_px):
+        for u in range(CAMERA.width_px):
+            p = Point(u + 0.5, v + 0.5)
+            if hull.exterior.distance(p) > 1.0:
+                assert box_mask[v, u] == hull.contains(p), (u, v)
+                checked += 1
+    assert checked > 0.9 * CAMERA.width_px * CAMERA.height_px and box_mask.sum() > 1000
+    forward, right, up = camera_axes(heading, pitch)
+    vv, uu = np.nonzero(frame.material == GROUND)
+    d = (forward[None] + ((uu + 0.5 - 160) / 200)[:, None] * right[None] - ((vv + 0.5 - 120) / 200)[:, None] * up[None])
+    t = -centre[2] / d[:, 2]  # where the un-normalised ray meets z = 0; z-depth is t (forward has unit weight)
+    assert np.allclose(frame.depth_m[vv, uu], t, rtol=1e-4)
+
+
+def test_capture_render_shadow_is_darker_than_sun(renderer):
+    sun = Lighting(sun_azimuth_deg=90.0, sun_elevation_deg=45.0)  # sun in the east: shadow 10 m to the west
+    pose = CameraPose(position_m=(0.0, 0.0, 80.0), heading_deg=0.0, pitch_deg=-90.0)
+    frame = renderer.render(CAMERA, pose, sun)
+
+    def patch(x: float, y: float) -> tuple[float, bool]:
+        u, v = _project(np.array([x, y, 0.0]), np.array(pose.position_m), 0.0, -90.0)
+        sl = np.s_[int(v) - 2:int(v) + 3, int(u) - 2:int(u) + 3]
+        assert np.all(frame.material[sl] == GROUND)
+        return float(frame.radiance[sl].mean()), bool(frame.sunlit[sl].all())
+
+    shade, shade_lit = patch(-10.0, 0.0)
+    sunny, sunny_lit = patch(10.0, 0.0)
+    north, north_lit = patch(-10.0, 15.0)
+    assert not shade_lit and sunny_lit and north_lit
+    assert shade < 0.4 * sunny and shade < 0.4 * north
+    no_shadows = renderer.render(CAMERA, pose, Lighting(sun_azimuth_deg=90.0, shadows=False))
+    assert no_shadows.sunlit.sum() > frame.sunlit.sum()
+
+
+def test_capture_render_barycentric_hits_lie_on_their_triangle(renderer):
+    rng = np.random.default_rng(1)
+    origins = np.column_stack([rng.uniform(-30, 30, (500, 2)), np.full(500, 60.0)]).astype(np.float32)
+    dirs = np.tile(np.array([0.1, -0.05, -1.0], np.float32) / np.linalg.norm([0.1, -0.05, -1.0]), (500, 1))
+    t, tri, bary = renderer.cast(np.hstack([origins, dirs]))
+    assert np.all(tri >= 0)
+    c = renderer.mesh.corners()[tri]
+    p = (1 - bary[:, 0] - bary[:, 1])[:, None] * c[:, 0] + bary[:, 0:1] * c[:, 1] + bary[:, 1:2] * c[:, 2]
+    assert np.allclose(p, origins + t[:, None] * dirs, atol=1e-3)
+
+
+def test_capture_sky_where_nothing_is_hit(renderer):
+    frame = renderer.render(CAMERA, CameraPose(position_m=(0.0, 0.0, 20.0), heading_deg=0.0, pitch_deg=0.0),
+                            Lighting())
+    top = frame.triangle[:100]
+    assert np.all(top == -1) and np.all(np.isinf(frame.depth_m[:100])) and np.all(frame.material[:100] == 0)
+    assert frame.radiance[:100, :, 2].mean() > frame.radiance[:100, :, 0].mean()  # blue sky
+
+
+def test_capture_auto_exposure_normalises_and_jitter_is_applied():
+    rng = np.random.default_rng(0)
+    radiance = rng.uniform(0.1, 0.5, (60, 80, 3)).astype(np.float32)
+    fixed = SensorModel(exposure_jitter_ev=0.0, white_balance_jitter=0.0, vignetting=0.0)
+    a, info_a = develop(radiance, np.random.default_rng(1), fixed)
+    b, info_b = develop(4.0 * radiance, np.random.default_rng(1), fixed)
+    assert abs(float(a.mean()) - float(b.mean())) < 1.0 and info_a["gain"] == pytest.approx(4 * info_b["gain"])
+    gains = [develop(radiance, np.random.default_rng(k), SensorModel())[1]["ev_error"] for k in range(200)]
+    assert np.std(gains) == pytest.approx(0.25, rel=0.2)
+
+
+def test_capture_motion_blur_direction_and_length():
+    pose = CameraPose(position_m=(0.0, 0.0, 50.0), heading_deg=0.0, pitch_deg=-90.0)
+    dx, dy = image_motion_px(pose.rotation_wc, np.array([0.0, 10.0, 0.0]), 0.1, 200.0, 50.0)
+    assert dx == pytest.approx(0.0, abs=1e-9) and dy == pytest.approx(4.0)  # flying north: scene slides down
+    img = np.zeros((20, 20, 3), np.float32)
+    img[10, 10] = 1.0
+    from ofs_mission.sitl.capture.sensor import motion_blur
+
+    out = motion_blur(img, (0.0, 4.0))
+    column = out[:, 10, 0]
+    assert math.isclose(float(column.sum()), 1.0, rel_tol=1e-6) and np.count_nonzero(column) == 5
