@@ -34,6 +34,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_plan.py
+	$(PY) benchmarks/bench_upload.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -77,14 +77,8 @@ def run(url: str, token: str, survey: str, jobs: list[tuple[dict, bytes]], clien
     return len(jobs) / elapsed
 
 
-def main() -> None:
-    """Start a server, upload with 1 and 4 clients, print the table."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=400)
-    parser.add_argument("--size", default="640x480")
-    args = parser.parse_args()
-    size = tuple(int(v) for v in args.size.split("x"))
-    root = Path(tempfile.mkdtemp(prefix="ofs-bench-"))
+def measure(root: Path, frames: int, size: tuple[int, int]) -> tuple[list[tuple[int, float]], float]:
+    """(clients, uploads/s) for 1 and 4 clients against a fresh server with its data under ``root``."""
     proc, url, token = start(root / "data")
     try:
         with httpx.Client(base_url=url, headers={"Authorization": f"Bearer {token}"}, timeout=60) as c:
@@ -92,23 +86,41 @@ def main() -> None:
                        for _ in range(2)]
             mission = Mission.from_dict(c.get(f"/v1/surveys/{surveys[0]}/mission").json())
         records = [record_to_dict(r) for r in placeholder_manifest(mission, size_px=size).records]
-        records = (records * (args.frames // len(records) + 1))[: args.frames]
+        records = (records * (frames // len(records) + 1))[:frames]
         records = [{**r, "id": f"{r['id']}-{i}", "file_name": f"f{i}.jpg"} for i, r in enumerate(records)]
         rng = np.random.default_rng(0)
         jobs = [(r, noise_jpeg(rng, size)) for r in records]
         mean_kib = sum(len(f) for _, f in jobs) / len(jobs) / 1024
-        table = Table(title=f"ofs serve uploads: {args.frames} frames {size[0]}×{size[1]} JPEG "
-                            f"(mean {mean_kib:.0f} KiB) + metadata, loopback, durable")
-        for col in ("clients", "uploads/s", "÷ target 100/s", "ms per upload per client"):
-            table.add_column(col, justify="right")
-        for clients, survey in zip((1, 4), surveys, strict=True):
-            rate = run(url, token, survey, jobs, clients)
-            table.add_row(str(clients), f"{rate:.0f}", f"{rate / TARGET_PER_S:.2f}", f"{1000 * clients / rate:.1f}")
-        Console().print(table)
+        return [(n, run(url, token, s, jobs, n)) for n, s in zip((1, 4), surveys, strict=True)], mean_kib
     finally:
         proc.send_signal(signal.SIGTERM)
         proc.wait(timeout=10)
-        shutil.rmtree(root, ignore_errors=True)
+
+
+def main() -> None:
+    """Upload with 1 and 4 clients to a server on disk (and on tmpfs, to show what the fsyncs cost)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=400)
+    parser.add_argument("--size", default="640x480")
+    args = parser.parse_args()
+    size = (int(args.size.split("x")[0]), int(args.size.split("x")[1]))
+    roots = {"disk": Path(tempfile.mkdtemp(prefix="ofs-bench-"))}
+    if Path("/dev/shm").is_dir():
+        roots["tmpfs"] = Path(tempfile.mkdtemp(prefix="ofs-bench-", dir="/dev/shm"))
+    table = Table(title=f"ofs serve uploads: {args.frames} frames {size[0]}×{size[1]} JPEG + metadata over "
+                        "loopback; 201 only after fsync(frame), fsync(dir), SQLite FULL commit")
+    for col in ("data on", "clients", "uploads/s", "÷ target 100/s", "ms per upload per client", "frame KiB"):
+        table.add_column(col, justify="right")
+    try:
+        for label, root in roots.items():
+            rows, kib = measure(root, args.frames, size)
+            for clients, rate in rows:
+                table.add_row(label, str(clients), f"{rate:.0f}", f"{rate / TARGET_PER_S:.2f}",
+                              f"{1000 * clients / rate:.1f}", f"{kib:.0f}")
+    finally:
+        for root in roots.values():
+            shutil.rmtree(root, ignore_errors=True)
+    Console(width=130).print(table)
 
 
 if __name__ == "__main__":

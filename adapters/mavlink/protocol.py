@@ -1,13 +1,16 @@
 """The ``pymavlink`` backend: MAVLink's mission protocol (MISSION_COUNT → MISSION_REQUEST_INT →
 MISSION_ITEM_INT → MISSION_ACK) with fast retransmission, so a lossy link still finishes quickly.
 
-The vehicle drives an upload, re-requesting on its own timer (0.25–1.5 s in PX4/MAVSDK); waiting for
-that makes a 10 %-loss upload of 1,000 items take minutes. So when no new request arrives within a few
-round-trip times we resend the requested item *and* the one after it. PX4 and MAVSDK silently ignore an
-item whose seq is not the one they wait for (PX4 ``handle_mission_item_both``); ArduPilot answers it
-with MAV_MISSION_INVALID_SEQUENCE, which we ignore during a transfer. Both MISSION_REQUEST and
-MISSION_REQUEST_INT are answered with MISSION_ITEM_INT (mavlink/mavlink#1389: a GCS answers the old
-request with the _INT item).
+The vehicle drives an upload, re-requesting on its own timer (0.25 s in PX4, 0.5 s in MAVSDK, which
+gives up after 5 tries); waiting for that makes a 10 %-loss upload of 1,000 items take minutes. So
+when no new request arrives within a few smoothed round trips we resend the requested item and a
+window after it that widens with each silent round (the vehicle may have taken a speculative item and
+its next request may be lost too). PX4 and MAVSDK silently ignore an item whose seq is not the one
+they wait for (PX4 ``handle_mission_item_both``; MAVSDK 4.1 measured); ArduPilot answers it with
+MAV_MISSION_INVALID_SEQUENCE, which we ignore during a transfer. After RESTART_S of silence the
+transfer starts over with MISSION_COUNT. If the final MISSION_ACK is lost, the read-back decides.
+Both MISSION_REQUEST and MISSION_REQUEST_INT are answered with MISSION_ITEM_INT (mavlink/mavlink#1389:
+a GCS answers the old request with the _INT item).
 """
 
 from __future__ import annotations
@@ -227,15 +230,33 @@ class Session:
         return _Upload(self.link, items, progress).run()
 
     def download(self, progress: ProgressFn | None = None) -> tuple[list[MissionItem], int]:
-        """Read the vehicle's mission item by item; (items, retransmissions)."""
-        link, resent = self.link, 0
+        """Read the vehicle's mission item by item; (items, retransmissions).
+
+        A vehicle gives up a download after a few unanswered re-requests (MAVSDK after 5), so a stall of
+        RESTART_S starts the download over, until ``timeout_s`` passes without progress.
+        """
+        resent, stalls = 0, 0
+        while True:
+            try:
+                items, n = self._download_once(progress)
+                return items, resent + n
+            except _Stalled as stall:
+                resent, stalls = resent + stall.resent + 1, stalls + 1
+                if stalls * RESTART_S >= self.link.timeout_s:
+                    raise LinkError(f"the vehicle stopped answering the mission download "
+                                    f"(silent for {self.link.timeout_s:g} s)") from None
+                log.info("download stalled; starting over")
+
+    def _download_once(self, progress: ProgressFn | None) -> tuple[list[MissionItem], int]:
+        link = self.link
         count_msg = MAV.MAVLink_mission_request_list_message(*link.target, MISSION)
-        reply = self._exchange(count_msg, ("MISSION_COUNT",), lambda m: True, "mission count")
-        count, resent = reply[0].count, reply[1]
+        reply, resent = self._exchange(count_msg, ("MISSION_COUNT",), lambda m: True, "mission count", RESTART_S)
+        count = reply.count
         items: list[MissionItem] = []
         for seq in range(count):
             req = MAV.MAVLink_mission_request_int_message(*link.target, seq, MISSION)
-            m, n = self._exchange(req, ("MISSION_ITEM_INT",), lambda m, s=seq: m.seq == s, f"item {seq}/{count}")
+            m, n = self._exchange(req, ("MISSION_ITEM_INT",), lambda m, s=seq: m.seq == s, f"item {seq}/{count}",
+                                  RESTART_S)
             items.append(_from_msg(m))
             resent += n
             if progress:
@@ -250,26 +271,46 @@ class Session:
         if m.type != ack.ACCEPTED:
             raise ack.rejected(m.type, "mission clear")
 
-    def _exchange(self, msg: Any, types: tuple[str, ...], match: Any, what: str) -> tuple[Any, int]:
-        """Send ``msg`` until an answer of ``types`` that ``match``es arrives; (answer, resends)."""
-        link, resent = self.link, 0
+    def _exchange(self, msg: Any, types: tuple[str, ...], match: Any, what: str,
+                  give_up_s: float | None = None) -> tuple[Any, int]:
+        """Send ``msg`` until an answer of ``types`` that ``match``es arrives; (answer, resends).
+
+        A MISSION_ACK error is held back while we keep asking: a late answer to a stray item (PX4
+        acknowledges items outside a transfer with MAV_MISSION_ERROR) must not end a good download.
+        It is raised if no proper answer comes within the timeout. After ``give_up_s`` without any
+        answer ``_Stalled`` is raised so the caller can start over.
+        """
+        link, resent, refused = self.link, 0, None
         t_send = t_start = time.monotonic()
         link.send(msg)
         while True:
             m = link.recv((*types, "MISSION_ACK"), link.gap())
             now = time.monotonic()
             if m is not None and m.get_type() in types and match(m):
-                link.sample_rtt(now - t_send)
+                if resent == 0:  # Karn: no samples from retransmitted requests
+                    link.sample_rtt(now - t_send)
                 return m, resent
             if m is not None and m.get_type() == "MISSION_ACK" and m.type not in (ack.ACCEPTED, ack.INVALID_SEQUENCE):
-                raise ack.rejected(m.type, what)
+                refused = m.type
             if m is not None:
                 continue
             if now - t_start > link.timeout_s:
+                if refused is not None:
+                    raise ack.rejected(refused, what)
                 raise LinkError(f"no answer from the vehicle for {what} within {link.timeout_s:g} s")
+            if give_up_s is not None and now - t_start > give_up_s:
+                raise _Stalled(resent)
             link.send(msg)
             t_send = now
             resent += 1
+
+
+class _Stalled(Exception):
+    """The vehicle stopped answering a transfer it may have abandoned; start it over."""
+
+    def __init__(self, resent: int) -> None:
+        super().__init__(resent)
+        self.resent = resent
 
 
 @contextmanager

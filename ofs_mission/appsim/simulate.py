@@ -99,6 +99,12 @@ def run_app_sim(server: str, token: str, survey_id: str, captures_dir: Path, set
     return report
 
 
+def check_access(server: str, token: str, survey_id: str, settings: SimSettings) -> dict[str, Any]:
+    """The survey as the service describes it; a wrong token or survey id is one ``ServiceError`` line."""
+    with ServiceClient(server, token) as client:
+        return _with_retries(lambda: client.get_json(f"/v1/surveys/{survey_id}"), settings)  # type: ignore[no-any-return]
+
+
 def _download(client: ServiceClient, survey_id: str, settings: SimSettings, sorties: set[int]) -> int:
     """Fetch the full mission and each flown sortie in the app's format (as the phone does before take-off)."""
     mission = _with_retries(lambda: client.get_json(f"/v1/surveys/{survey_id}/mission"), settings)

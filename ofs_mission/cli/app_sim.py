@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -32,26 +33,27 @@ def read_token(token: str | None, token_file: str | None) -> str:
 @click.option("--drop", type=click.FloatRange(0.0, 0.9), default=0.0, show_default=True,
               help="Probability that an upload attempt fails on purpose (cut body or lost reply).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the injected failures.")
-@click.option("--backoff", type=click.FloatRange(0.001, 60), default=0.25, show_default=True,
+@click.option("--backoff", "backoff_s", type=click.FloatRange(0.001, 60), default=0.25, show_default=True,
               help="First retry delay [s]; doubles per attempt, with jitter.")
 @click.option("--max-attempts", type=click.IntRange(1, 100), default=12, show_default=True)
+@click.option("--format", "mission_format", type=click.Choice(["dji-json", "kmz", "plan", "waypoints"]),
+              default="dji-json", show_default=True, help="Format the phone downloads each sortie in.")
 @click.option("--token", envvar="OFS_TOKEN", default=None, help="Bearer token (or env OFS_TOKEN).")
 @click.option("--token-file", type=click.Path(dir_okay=False), default=None, help="File holding the token.")
 @click.option("--feedback/--no-feedback", default=True, show_default=True,
               help="After uploading, run the coverage assessment and print it.")
 @click.option("--json", "as_json", is_flag=True, help="Print the delivery report (and feedback) as JSON.")
-def command(server: str, survey_id: str, captures_dir: str, sortie: int | None, realtime: bool, drop: float,
-            seed: int, backoff: float, max_attempts: int, token: str | None, token_file: str | None,
-            feedback: bool, as_json: bool) -> None:
+def command(server: str, survey_id: str, captures_dir: str, token: str | None, token_file: str | None,
+            feedback: bool, as_json: bool, **behaviour: Any) -> None:
     """Download SURVEY's mission, upload the frames of CAPTURES in flight order, report delivery."""
     from ofs_mission.appsim.report import feedback_summary, print_delivery, print_feedback
-    from ofs_mission.appsim.simulate import SimSettings, request_feedback, run_app_sim
+    from ofs_mission.appsim.simulate import SimSettings, check_access, request_feedback, run_app_sim
     from ofs_mission.captures import load_captures
 
     secret = read_token(token, token_file)
-    settings = SimSettings(sortie=sortie, realtime=realtime, drop=drop, seed=seed, backoff_s=backoff,
-                           max_attempts=max_attempts)
-    total = sum(1 for r in load_captures(captures_dir).records if sortie is None or r.sortie == sortie)
+    settings = SimSettings(**behaviour)  # sortie, realtime, drop, seed, backoff_s, max_attempts, mission_format
+    check_access(server, secret, survey_id, settings)
+    total = sum(1 for r in load_captures(captures_dir).records if settings.sortie in (None, r.sortie))
     from tqdm import tqdm
 
     with tqdm(total=total, unit="frame", desc="uploading", disable=as_json, leave=False) as bar:

@@ -55,13 +55,13 @@ def command(targets_file: str, captures_file: str, surface_file: str, camera: st
 
 
 def _plan(inputs: tuple, limits, config):  # type: ignore[no-untyped-def]
-    from rich.progress import Progress
+    from rich.progress import Progress, TaskID
 
     from ofs_mission.reacq.plan import plan_reacquisition
 
     targets, captures, surface, camera = inputs
     with Progress(transient=True) as bar:
-        tasks: dict[str, int] = {}
+        tasks: dict[str, TaskID] = {}
 
         def progress(stage: str, done: int, total: int) -> None:
             if stage not in tasks:

@@ -35,11 +35,10 @@ class FamilyTable:
     bh: np.ndarray = field(default_factory=lambda: np.zeros(0, F))  # (R, K, m) best pair with H
     e: np.ndarray = field(default_factory=lambda: np.zeros(0, F))  # (R, K, m) existing nearby support
     n_img: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # (R,)
-    seen: np.ndarray | None = None  # samples any photo of the family sees (from q when not given)
+    seen: np.ndarray = field(init=False)  # samples any photo of the family sees
 
     def __post_init__(self) -> None:
-        if self.seen is None:
-            self.seen = np.flatnonzero(self.q.max(axis=(0, 1)) > 0)
+        self.seen = np.flatnonzero(self.q.max(axis=(0, 1)) > 0)
 
 
 @dataclass
@@ -69,28 +68,27 @@ def strip_rule(q: np.ndarray, min_quality: float, min_positions: int) -> np.ndar
 def row_pair_max(q: np.ndarray, u: np.ndarray, lo: float, hi: float) -> np.ndarray:
     """(R, R, K, m): for each photo of row r, its best pair support with the photos of row r2."""
     r_n, k_n, m = q.shape
-    out = np.zeros((r_n, r_n, k_n, m), F)
-    for r2 in range(r_n):
-        cos = np.einsum("rkpc,jpc->rkjp", u, u[r2])
-        s = pair_support_cos(q[:, :, None, :] * q[r2][None, None], cos, lo, hi)
-        out[:, r2] = s.max(axis=2)
-    return out
+    qm = q.reshape(r_n * k_n, m).T  # (m, RK)
+    um = np.ascontiguousarray(u.reshape(r_n * k_n, m, 3).transpose(1, 0, 2))  # (m, RK, 3)
+    cos = um @ um.transpose(0, 2, 1)  # (m, RK, RK), batched BLAS
+    s = pair_support_cos(qm[:, :, None] * qm[:, None, :], cos, lo, hi).reshape(m, r_n * k_n, r_n, k_n)
+    return np.ascontiguousarray(s.max(axis=3).transpose(2, 1, 0).reshape(r_n, r_n, k_n, m)).astype(F)
 
 
-def h_pair_max(q: np.ndarray, u: np.ndarray, hq: np.ndarray, hu: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """(…, m): best pair support of each view (q, u: (…, m), (…, m, 3)) with the views in H."""
+def h_terms(q: np.ndarray, u: np.ndarray, hq: np.ndarray, hu: np.ndarray, hs: np.ndarray,
+            cfg: ReacqConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Best pair with H and existing nearby-direction support of views q (V, m), u (V, m, 3); each (V, m).
+
+    ``bh = max_u √(q q_u) R(∠)`` and ``e = max_u Hs_u G₃₅(∠)``, sharing one batched cosine product.
+    """
+    v_n, m = q.shape
     if hq.shape[1] == 0:
-        return np.zeros(q.shape, F)
-    cos = np.einsum("...pc,pnc->...pn", u, hu)
-    return pair_support_cos(q[..., None] * hq, cos, lo, hi).max(axis=-1).astype(F)
-
-
-def h_kernel(u: np.ndarray, hu: np.ndarray, hs: np.ndarray, sigma_deg: float) -> np.ndarray:
-    """(…, m): existing nearby-direction support max_u Hs_u · G(∠(v, u))."""
-    if hu.shape[1] == 0:
-        return np.zeros(u.shape[:-1], F)
-    cos = np.einsum("...pc,pnc->...pn", u, hu)
-    return (hs * kernel_of_cos(cos, sigma_deg)).max(axis=-1).astype(F)
+        return np.zeros((v_n, m), F), np.zeros((v_n, m), F)
+    um = np.ascontiguousarray(u.transpose(1, 0, 2))  # (m, V, 3)
+    cos = um @ hu.transpose(0, 2, 1)  # (m, V, N)
+    bh = pair_support_cos(q.T[:, :, None] * hq[:, None, :], cos, cfg.stereo_min_deg, cfg.stereo_max_deg).max(-1)
+    e = (hs[:, None, :] * kernel_of_cos(cos, cfg.kernel_sigma_deg)).max(-1)
+    return bh.T.astype(F), e.T.astype(F)
 
 
 def family_views(fam: Family, tan_w: float, tan_h: float) -> tuple[Views, np.ndarray]:
@@ -129,10 +127,12 @@ def refresh(ft: FamilyTable, tt: TaskTables, cfg: ReacqConfig, idx: np.ndarray |
         idx = np.intersect1d(idx, ft.seen, assume_unique=True)
     if len(idx) == 0:
         return
-    q, u = ft.q[:, :, idx], ft.u[:, :, idx]
-    hq, hu, hs = tt.hq[idx], tt.hu[idx], tt.hs[idx]
-    ft.bh[:, :, idx] = h_pair_max(q, u, hq, hu, cfg.stereo_min_deg, cfg.stereo_max_deg)
-    ft.e[:, :, idx] = h_kernel(u, hu, hs, cfg.kernel_sigma_deg)
+    r_n, k_n, _ = ft.q.shape
+    q = ft.q[:, :, idx].reshape(r_n * k_n, len(idx))
+    u = ft.u[:, :, idx].reshape(r_n * k_n, len(idx), 3)
+    bh, e = h_terms(q, u, tt.hq[idx], tt.hu[idx], tt.hs[idx], cfg)
+    ft.bh[:, :, idx] = bh.reshape(r_n, k_n, len(idx))
+    ft.e[:, :, idx] = e.reshape(r_n, k_n, len(idx))
 
 
 def added_support(ft: FamilyTable, rows: list[int]) -> np.ndarray:
@@ -148,7 +148,7 @@ def history_pairs(hq: np.ndarray, hu: np.ndarray, cfg: ReacqConfig) -> np.ndarra
     """(m, N): each H view's best paired support with another view of H."""
     if hq.shape[1] == 0:
         return np.zeros(hq.shape, F)
-    cos = np.einsum("pnc,pjc->pnj", hu, hu)
+    cos = hu @ hu.transpose(0, 2, 1)
     s = pair_support_cos(hq[:, :, None] * hq[:, None, :], cos, cfg.stereo_min_deg, cfg.stereo_max_deg)
     return s.max(axis=2).astype(F)
 

@@ -41,7 +41,7 @@ def load_surface(path: str | Path) -> SurfaceSamples:
     path = Path(path)
     if not path.is_file():
         raise ReacquisitionError(f"{path}: no such surface sample file")
-    pcd = o3d.io.read_point_cloud(str(path))
+    pcd = o3d.io.read_point_cloud(str(path))  # type: ignore[arg-type]
     pts = np.asarray(pcd.points, dtype=float)
     if len(pts) == 0:
         raise ReacquisitionError(f"{path}: no points read (a PLY point cloud with normals is expected)")
@@ -66,7 +66,7 @@ def write_surface(samples: SurfaceSamples, path: str | Path) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".ply")
     os.close(fd)
     try:
-        if not o3d.io.write_point_cloud(tmp, pcd, write_ascii=False):
+        if not o3d.io.write_point_cloud(tmp, pcd, write_ascii=False):  # type: ignore[arg-type]
             raise ReacquisitionError(f"{path}: open3d could not write the point cloud")
         os.replace(tmp, path)
     finally:
@@ -80,8 +80,9 @@ class RayOccluder:
         import open3d as o3d
 
         self._scene = o3d.t.geometry.RaycastingScene()
-        self._scene.add_triangles(o3d.core.Tensor(vertices.astype(np.float32)),
-                                  o3d.core.Tensor(triangles.astype(np.uint32)))
+        tensor = o3d.core.Tensor
+        self._scene.add_triangles(tensor(vertices.astype(np.float32)),  # type: ignore[call-overload]
+                                  tensor(triangles.astype(np.uint32)))  # type: ignore[call-overload]
         self._o3d = o3d
         self.tolerance_m = float(tolerance_m)
 
@@ -90,7 +91,7 @@ class RayOccluder:
         vec = targets - origins
         length = np.linalg.norm(vec, axis=1)
         rays = np.hstack([origins, vec / np.maximum(length, 1e-9)[:, None]]).astype(np.float32)
-        hit = self._scene.cast_rays(self._o3d.core.Tensor(rays))["t_hit"].numpy()
+        hit = self._scene.cast_rays(self._o3d.core.Tensor(rays))["t_hit"].numpy()  # type: ignore[call-overload]
         return hit >= length - self.tolerance_m
 
 

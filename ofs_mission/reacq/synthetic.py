@@ -14,7 +14,7 @@ from ofs_mission.captures import CaptureCamera, CaptureManifest, CaptureOrigin, 
 from ofs_mission.geo.camera import Camera
 from ofs_mission.mission import Home, Mission
 from ofs_mission.reacq.surface import SurfaceSamples
-from ofs_mission.reacq.targets import Region, TargetOrigin, TargetSet
+from ofs_mission.reacq.targets import Region, TargetOrigin, TargetSet, vec3
 from ofs_mission.settings import PlanSettings
 
 
@@ -105,8 +105,8 @@ def targets_from_samples(samples: SurfaceSamples, idx: np.ndarray, error: np.nda
                          radius_m: float = 2.0, chunk: int | str = 0) -> TargetSet:
     """Regions at the chosen sample indices with the given errors."""
     regions = tuple(
-        Region(id=f"r{int(i)}", chunk=chunk, enu_m=tuple(float(v) for v in samples.points[i]),
-               normal=tuple(float(v) for v in samples.normals[i]), radius_m=radius_m, error=float(e))
+        Region(id=f"r{int(i)}", chunk=chunk, enu_m=vec3(samples.points[i]),
+               normal=vec3(samples.normals[i]), radius_m=radius_m, error=float(e))
         for i, e in zip(idx, error, strict=True)
     )
     return TargetSet(origin=origin, regions=regions)

@@ -89,8 +89,8 @@ class TargetSet:
         _validate(data)
         known = {"id", "chunk", "enu_m", "normal", "radius_m", "error", "confidence"}
         regions = tuple(
-            Region(id=r["id"], chunk=r["chunk"], enu_m=tuple(float(v) for v in r["enu_m"]),
-                   normal=tuple(float(v) for v in r["normal"]), radius_m=float(r["radius_m"]),
+            Region(id=r["id"], chunk=r["chunk"], enu_m=vec3(r["enu_m"]),
+                   normal=vec3(r["normal"]), radius_m=float(r["radius_m"]),
                    error=float(r["error"]), confidence=None if r.get("confidence") is None else float(r["confidence"]),
                    extra={k: v for k, v in r.items() if k not in known})
             for r in data["regions"]
@@ -99,6 +99,11 @@ class TargetSet:
         origin = TargetOrigin(lat_deg=float(o["lat_deg"]), lon_deg=float(o["lon_deg"]), alt_m=float(o["alt_m"]))
         extra = {k: v for k, v in data.items() if k not in ("schema", "origin", "regions")}
         return cls(origin=origin, regions=regions, extra=extra)
+
+
+def vec3(values: Any) -> tuple[float, float, float]:
+    """Three floats from any length-3 sequence."""
+    return float(values[0]), float(values[1]), float(values[2])
 
 
 def region_arrays(regions: tuple[Region, ...] | list[Region]) -> dict[str, np.ndarray]:

@@ -12,7 +12,6 @@ from typing import Protocol
 
 import numpy as np
 
-
 FOV_MARGIN = 0.15  # quality ramps from 0 at the image border to 1 this fraction (of the half-size) inside
 
 
@@ -122,12 +121,13 @@ TABLE_SIZE = 32769  # cos-indexed lookup tables: ≤ 0.03° steps at 8°, exact 
 def _cos_table(kind: str, a: float, b: float) -> np.ndarray:
     angle = np.degrees(np.arccos(np.linspace(-1.0, 1.0, TABLE_SIZE)))
     values = angular_response(angle, a, b) if kind == "response" else gaussian_kernel(angle, a)
-    return values.astype(np.float32)
+    return np.append(values, values[-1]).astype(np.float32)  # one pad entry for cos a rounding above 1
 
 
 def _lookup(table: np.ndarray, cos: np.ndarray) -> np.ndarray:
-    idx = ((np.clip(cos, -1.0, 1.0) + 1.0) * ((TABLE_SIZE - 1) / 2.0) + 0.5).astype(np.int32)
-    return table[idx]
+    """Table value at the nearest tabulated cosine (unit vectors: |cos| ≤ 1 + float32 rounding)."""
+    idx = (cos + np.float32(1.0)) * np.float32((TABLE_SIZE - 1) / 2.0) + np.float32(0.5)
+    return table[idx.astype(np.int32)]
 
 
 def response_of_cos(cos: np.ndarray, lo_deg: float = 8.0, hi_deg: float = 60.0) -> np.ndarray:

@@ -12,7 +12,7 @@ from fastapi.responses import JSONResponse
 
 from ofs_mission.errors import OfsError
 from ofs_mission.mission import Mission, load_mission
-from ofs_mission.service.auth import bearer_from_header, load_or_create_token, token_matches
+from ofs_mission.service.auth import COOKIE_NAME, bearer_from_header, load_or_create_token, token_matches
 from ofs_mission.service.config import ServiceConfig
 from ofs_mission.service.jobs import JobRunner
 from ofs_mission.service.limits import BodyLimitMiddleware
@@ -61,6 +61,14 @@ def require_token(request: Request) -> None:
         raise HTTPException(401, "missing or wrong bearer token", headers={"WWW-Authenticate": "Bearer"})
 
 
+def require_token_or_cookie(request: Request) -> None:
+    """Dependency for pages a browser opens: the bearer header or the status page's cookie, or 401."""
+    offered = bearer_from_header(request.headers.get("authorization")) or request.cookies.get(COOKIE_NAME)
+    if not token_matches(state_of(request).token, offered):
+        raise HTTPException(401, "missing or wrong token (open /?token=... first)",
+                            headers={"WWW-Authenticate": "Bearer"})
+
+
 def create_app(config: ServiceConfig) -> FastAPI:
     """The service application for ``config``; opening it recovers from any earlier crash."""
     from ofs_mission.service import routes_captures, routes_surveys, status_page
@@ -73,10 +81,11 @@ def create_app(config: ServiceConfig) -> FastAPI:
         state.jobs.shutdown()
         state.store.close()
 
-    app = FastAPI(title="OpenFlyScan workstation", version="1", lifespan=lifespan,
-                  description="Missions down, frames up during flight, coverage feedback back.")
+    app = FastAPI(title="OpenFlyScan workstation", version="1", lifespan=lifespan, docs_url=None,
+                  openapi_url=None, description="Missions down, frames up during flight, coverage feedback back.")
     app.state.ofs = state
     secured = [Depends(require_token)]
+    _add_docs(app)
     app.include_router(routes_surveys.router, prefix=f"/{API_VERSION}", dependencies=secured)
     app.include_router(routes_captures.router, prefix=f"/{API_VERSION}", dependencies=secured)
     app.include_router(status_page.router)
@@ -95,3 +104,19 @@ def create_app(config: ServiceConfig) -> FastAPI:
 
     app.add_middleware(BodyLimitMiddleware, limit_for=limit_for)
     return app
+
+
+def _add_docs(app: FastAPI) -> None:
+    """The OpenAPI document and its Swagger page, behind the token like everything but health."""
+    from fastapi.openapi.docs import get_swagger_ui_html
+    from fastapi.responses import HTMLResponse
+
+    browser = [Depends(require_token_or_cookie)]
+
+    @app.get("/openapi.json", include_in_schema=False, dependencies=browser)
+    def openapi() -> JSONResponse:
+        return JSONResponse(app.openapi())
+
+    @app.get("/docs", include_in_schema=False, dependencies=browser)
+    def docs() -> HTMLResponse:
+        return get_swagger_ui_html(openapi_url="/openapi.json", title="OpenFlyScan workstation API")

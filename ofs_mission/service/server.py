@@ -35,9 +35,9 @@ def serve(config: ServiceConfig, host: str = "127.0.0.1", port: int = 8765, echo
 
     from ofs_mission.service.app import create_app
 
+    sock = bind(host, port)  # first: a busy port must not leave a fresh data directory behind
     app = create_app(config)
     state = app.state.ofs
-    sock = bind(host, port)
     actual = sock.getsockname()[1]
     url = f"http://{'[' + host + ']' if ':' in host else host}:{actual}"
     atomic_write_text(config.data_dir / "service.json",

@@ -73,26 +73,58 @@ class GnssError:
 
 
 def develop(radiance: np.ndarray, rng: np.random.Generator, sensor: SensorModel,
-            blur_px: tuple[float, float] = (0.0, 0.0)) -> tuple[np.ndarray, dict]:
+            blur_px: tuple[float, float] = (0.0, 0.0), backend: str = "auto") -> tuple[np.ndarray, dict]:
     """Linear radiance (H, W, 3) → 8-bit sRGB image and what was applied (gain, white balance, blur)."""
     x = radiance
     blur_len = math.hypot(*blur_px)
     if sensor.motion_blur and blur_len >= 0.5:
         x = motion_blur(x, blur_px)
     h, w = x.shape[:2]
-    x = x * _vignette(h, w, sensor.vignetting)[..., None]
-    luminance = float(np.mean(x.reshape(-1, 3) @ LUMA))
+    vignette = _vignette(h, w, sensor.vignetting)
+    luminance = float(np.mean((x.reshape(-1, 3) @ LUMA).reshape(h, w) * vignette))
     ev_error = float(rng.normal(0.0, sensor.exposure_jitter_ev))
     gain = sensor.target_luminance / max(luminance, 1e-6) * 2.0**ev_error
     wb = np.array([1.0 + rng.normal(0.0, sensor.white_balance_jitter), 1.0,
                    1.0 + rng.normal(0.0, sensor.white_balance_jitter)], np.float32)
-    x = np.clip(x * (np.float32(gain) * wb), 0.0, 1.0)
-    sigma = np.sqrt(x / sensor.full_well_e + sensor.read_noise**2)
-    x = x + sigma * rng.standard_normal(x.shape, dtype=np.float32)
-    image = _SRGB_LUT[np.clip((x * (LUT_SIZE - 1) + 0.5), 0, LUT_SIZE - 1).astype(np.int32)]
+    bank = _noise_bank(_bank_size(h * w * 3))
+    start = int(rng.integers(0, bank.size - h * w * 3 + 1))
+    noise = bank[start:start + h * w * 3]
+    gain_rgb = (np.float32(gain) * wb).astype(np.float32)
+    if _use_numba(backend):
+        from ofs_mission.sitl.render.kernels import develop_pixels
+
+        image = np.empty((h, w, 3), np.uint8)
+        develop_pixels(np.ascontiguousarray(x, np.float32), vignette, gain_rgb, np.float32(sensor.full_well_e),
+                       np.float32(sensor.read_noise), noise, _SRGB_LUT, image)
+    else:
+        y = np.clip(x * vignette[..., None] * gain_rgb, 0.0, 1.0)
+        y = y + np.sqrt(y / sensor.full_well_e + sensor.read_noise**2) * noise.reshape(h, w, 3)
+        image = _SRGB_LUT[np.clip((y * (LUT_SIZE - 1) + 0.5).astype(np.int32), 0, LUT_SIZE - 1)]
     info = {"gain": gain, "ev_error": ev_error, "white_balance_rgb": [float(v) for v in wb],
             "motion_blur_px": blur_len if sensor.motion_blur else 0.0}
     return image, info
+
+
+def _use_numba(backend: str) -> bool:
+    if backend == "numpy":
+        return False
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        if backend == "numba":
+            raise
+        return False
+    return True
+
+
+def _bank_size(needed: int) -> int:
+    return max(1 << 22, 1 << int(math.ceil(math.log2(2 * needed))))
+
+
+@lru_cache(maxsize=2)
+def _noise_bank(size: int) -> np.ndarray:
+    """Standard-normal samples drawn once; each image reads a random window (cheap, reproducible)."""
+    return np.random.default_rng(0x5E5).standard_normal(size, dtype=np.float32)
 
 
 def motion_blur(image: np.ndarray, blur_px: tuple[float, float]) -> np.ndarray:

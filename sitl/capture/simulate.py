@@ -33,6 +33,7 @@ from ofs_mission.sitl.scene.world import Scene
 
 log = logging.getLogger(__name__)
 TRUTH_SCHEMA = "ofs.capture-truth/1"
+FAR_OUTSIDE_M = 500.0  # beyond the modelled margin by this much, a capture cannot be meant for this scene
 DEFAULT_START_S = 1781949600.0  # 2026-06-20T10:00:00Z: fixed, so runs are reproducible
 
 
@@ -140,7 +141,7 @@ def _render_job(job: tuple) -> tuple[str, float, dict, np.ndarray]:
 def _check_inside(scene: Scene, shots: list[Shot]) -> None:
     """Refuse a mission that is not over this scene (a wrong anchor renders nothing useful)."""
     x0, y0, x1, y1 = scene.extent_m
-    m = float(scene.meta.get("margin_m", 0.0))
+    m = float(scene.meta.get("margin_m", 0.0)) + FAR_OUTSIDE_M
     lonlat = np.array([[s.lon_deg, s.lat_deg] for s in shots])
     xy = scene.frame.to_local_array(lonlat)
     outside = (xy[:, 0] < x0 - m) | (xy[:, 0] > x1 + m) | (xy[:, 1] < y0 - m) | (xy[:, 1] > y1 + m)

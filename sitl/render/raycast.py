@@ -60,11 +60,12 @@ def sky_radiance(directions: np.ndarray) -> np.ndarray:
 class Renderer:
     """Holds the ray-casting scene and mip-mapped textures of one mesh; renders any number of views."""
 
-    def __init__(self, mesh: TriMesh, textures: np.ndarray, threads: int = 0) -> None:
+    def __init__(self, mesh: TriMesh, textures: np.ndarray, threads: int = 0, backend: str = "auto") -> None:
         import open3d as o3d  # heavy optional import, only where rendering happens
 
         self._o3d = o3d
         self.threads = threads
+        self.backend = _pick_backend(backend)
         self.mesh = mesh
         self._scene = o3d.t.geometry.RaycastingScene(nthreads=threads)
         self._scene.add_triangles(
@@ -125,6 +126,34 @@ class Renderer:
     def shade(self, rays: np.ndarray, pixel_angle_rad: float | np.ndarray,
               lighting: Lighting) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Radiance (N, 3), distance t, triangle id and sun visibility for (N, 6) rays (unit directions)."""
+        if self.backend == "numba":
+            return self._shade_numba(rays, pixel_angle_rad, lighting)
+        return self._shade_numpy(rays, pixel_angle_rad, lighting)
+
+    def _shade_numba(self, rays: np.ndarray, pixel_angle_rad: float | np.ndarray,
+                     lighting: Lighting) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        from ofs_mission.sitl.render import kernels
+
+        rays = np.ascontiguousarray(rays, np.float32)
+        t, tri, bary = self.cast(rays)
+        n = len(tri)
+        normals, shadow = np.empty((n, 3), np.float32), np.empty((n, 6), np.float32)
+        cos_v, cos_s = np.empty(n, np.float32), np.empty(n, np.float32)
+        sun = lighting.sun_direction.astype(np.float32)
+        kernels.prepare(t, tri, rays, self._attr, sun, normals, cos_v, cos_s, shadow)
+        vis = cos_s > 0
+        if lighting.shadows and vis.any():
+            vis[vis] = ~self.occluded(shadow[vis])
+        angle = np.atleast_1d(np.asarray(pixel_angle_rad, np.float32))
+        out = np.empty((n, 3), np.float32)
+        kernels.finish(t, tri, bary, rays, self._attr, normals, cos_v, cos_s, vis, self._flat, self._offsets,
+                       self._sizes, angle, sun, np.float32(lighting.sun_irradiance),
+                       np.float32(lighting.sky_irradiance), out)
+        return out, t, tri, vis
+
+    def _shade_numpy(self, rays: np.ndarray, pixel_angle_rad: float | np.ndarray,
+                     lighting: Lighting) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Plain numpy reference of the shading (the numba kernels must agree with it)."""
         t, tri, bary = self.cast(rays)
         hit_mask = tri >= 0
         everything = bool(hit_mask.all())
@@ -197,6 +226,21 @@ class Renderer:
         ix = np.minimum((tc[:, 0] * size).astype(np.int32), size - 1)
         iy = np.minimum((tc[:, 1] * size).astype(np.int32), size - 1)
         return np.take(self._flat, self._offsets[level] + (mat * size + iy) * size + ix, axis=0)
+
+
+def _pick_backend(name: str) -> str:
+    """``numba`` when importable (or asked for), else the numpy reference."""
+    if name not in ("auto", "numba", "numpy"):
+        raise ValueError(f"unknown shading backend {name!r}")
+    if name == "numpy":
+        return name
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        if name == "numba":
+            raise
+        return "numpy"
+    return "numba"
 
 
 def _mip_pyramid(textures: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

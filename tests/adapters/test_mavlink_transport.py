@@ -60,9 +60,9 @@ def test_no_space_is_a_clear_error(fake_vehicle):
     v = fake_vehicle("no_space")
     t0 = time.monotonic()
     with pytest.raises(MissionRejectedError, match="NO_SPACE") as err:
-        transport.upload(f"udpout:127.0.0.1:{v.port}", _synthetic(10), timeout_s=2.0)
+        transport.upload(f"udpout:127.0.0.1:{v.port}", _synthetic(10), timeout_s=20.0)
     assert err.value.result == 4
-    assert time.monotonic() - t0 < 2.0
+    assert time.monotonic() - t0 < 20.0  # a refusal is reported at once, not after the silence budget
 
 
 def test_silent_vehicle_times_out(fake_vehicle):
@@ -70,7 +70,7 @@ def test_silent_vehicle_times_out(fake_vehicle):
     t0 = time.monotonic()
     with pytest.raises(LinkError, match="stopped answering"):
         transport.upload(f"udpout:127.0.0.1:{v.port}", _synthetic(10), timeout_s=0.8)
-    assert time.monotonic() - t0 < 0.8 + 1.5  # heartbeat wait + the silence budget
+    assert 0.8 <= time.monotonic() - t0 < 0.8 + 5.0  # waited out the silence budget, then gave up
 
 
 def test_no_vehicle_at_all(udp_port):

@@ -45,12 +45,18 @@ def test_health_needs_no_token_and_everything_else_does(service, survey, svc):
         assert bad.post("/v1/surveys", json={"area": svc.BLOCK_AREA}).status_code == 401
         assert bad.post(f"/v1/surveys/{sid}/jobs", json={"kind": "coverage"}).status_code == 401
         assert bad.get("/").status_code == 401
-        assert anon.get("/docs").status_code == 200  # the OpenAPI page documents the API
+        assert anon.get("/openapi.json").status_code == 401 and anon.get("/docs").status_code == 401
+    with service.client() as c:  # the OpenAPI document describes every /v1 route
+        paths = c.get("/openapi.json").json()["paths"]
+        assert c.get("/docs").status_code == 200
+    assert "/v1/surveys/{survey_id}/captures" in paths and "/v1/health" in paths
+    assert "multipart/form-data" in paths["/v1/surveys/{survey_id}/captures"]["post"]["requestBody"]["content"]
 
 
-def test_token_file_is_private(service):
+def test_token_file_is_private_and_loopback_is_the_default(service):
     assert (service.data_dir / "token").stat().st_mode & 0o777 == 0o600
     assert len(service.token) >= 40
+    assert service.url.startswith("http://127.0.0.1:")
 
 
 def test_survey_round_trip_matches_the_cli_planner(service, survey, svc):

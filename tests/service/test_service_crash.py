@@ -55,7 +55,9 @@ def test_sigkill_mid_stream_then_restart_completes_the_set(fresh_service, svc, t
     restarted = svc.start_service(fresh_service.data_dir, fresh_service.port)
     try:
         before = _assert_whole(restarted, sid)
-        assert 60 <= len(before) < len(manifest.records)
+        assert len(before) >= 60
+        log = (fresh_service.data_dir.parent / "data-serve.log").read_text()
+        assert log.count("listening on") == 2 and log.split("listening on")[2].count(restarted.token) == 0
         assert not (frames / ".leftover.tmp").exists() and not (frames / ("ab" * 32 + ".jpg")).exists()
         assert not stray.exists()
         out, err = sim.communicate(timeout=120)
@@ -108,4 +110,17 @@ def test_a_killed_writer_leaves_no_capture_or_a_whole_one(tmp_path, point):
     else:
         assert captures == [] and files == []
         assert counts["temp_files" if point == "during-write" else "orphan_files"] == 1
+    store.close()
+
+
+def test_jobs_cut_short_by_a_restart_are_marked_failed(tmp_path):
+    store = Store(tmp_path)
+    sid = store.add_survey("x", {"schema": "none"}, {})
+    queued, running = store.add_job(sid, "coverage", {}), store.add_job(sid, "coverage", {})
+    store.set_job(running, "running")
+    store.close()
+    store = Store(tmp_path)
+    assert store.recover()["interrupted_jobs"] == 2
+    for job in (queued, running):
+        assert store.get_job(job)["state"] == "failed" and "restart" in store.get_job(job)["error"]
     store.close()

@@ -92,7 +92,8 @@ def test_one_sortie_progress(service, svc, tmp_path):
     assert len(mission.sorties) >= 2
     write_placeholder_captures(mission, tmp_path / "caps")
     last = len(mission.sorties) - 1
-    report = svc.app_sim(service, survey["id"], tmp_path / "caps", "--sortie", str(last), "--no-feedback")
+    report = svc.app_sim(service, survey["id"], tmp_path / "caps", "--sortie", str(last), "--no-feedback",
+                         "--format", "plan")
     assert report["feedback"] is None
     assert report["delivery"]["delivered"] == mission.sorties[last].image_count
     with service.client() as c:
@@ -100,3 +101,39 @@ def test_one_sortie_progress(service, svc, tmp_path):
     by_index = {s["index"]: s for s in progress["sorties"]}
     assert by_index[last]["fraction"] == 1.0 and by_index[last]["legs_complete"] == by_index[last]["legs_total"]
     assert all(by_index[i]["received_images"] == 0 for i in range(last))
+
+
+def test_realtime_paces_uploads_by_the_capture_timestamps(service, svc, tmp_path):
+    from ofs_mission.appsim.placeholder import placeholder_manifest
+    from ofs_mission.appsim.simulate import SimSettings, run_app_sim
+
+    survey = svc.create_survey(service)
+    mission = svc.fetch_mission(service, survey["id"])
+    manifest = write_placeholder_captures(mission, tmp_path / "all")
+    first = manifest.records[:3]
+    paced = tuple(replace(r, timestamp_s=1_800_000_000.0 + 0.25 * i) for i, r in enumerate(first))
+    save_captures(replace(placeholder_manifest(mission), records=paced), tmp_path / "all" / "captures.json")
+    t0 = time.monotonic()
+    report = run_app_sim(service.url, service.token, survey["id"], tmp_path / "all", SimSettings(realtime=True))
+    assert report.delivered == 3 and time.monotonic() - t0 >= 0.5  # two gaps of 0.25 s were waited out
+
+
+def test_cli_errors_are_one_line(service, svc, tmp_path):
+    import os
+    import socket
+
+    busy = socket.socket()
+    busy.bind(("127.0.0.1", 0))
+    busy.listen(1)
+    run = subprocess.run([svc.OFS, "serve", "--data", str(tmp_path / "d"), "--port", str(busy.getsockname()[1])],
+                         capture_output=True, text=True, timeout=60)
+    busy.close()
+    assert run.returncode == 2 and run.stderr.strip().startswith("error: cannot listen on 127.0.0.1:")
+    assert not (tmp_path / "d").exists()
+    survey = svc.create_survey(service)
+    write_placeholder_captures(svc.fetch_mission(service, survey["id"]), tmp_path / "caps", sortie=0)
+    env = {**os.environ, "OFS_TOKEN": "not-the-token"}
+    run = subprocess.run([svc.OFS, "app-sim", "--server", service.url, "--survey", survey["id"], "--captures",
+                          str(tmp_path / "caps")], env=env, capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2 and run.stderr.strip().splitlines() == [
+        f"error: /v1/surveys/{survey['id']}: the service refused the token (401)"]

@@ -1,0 +1,98 @@
+"""Capture-simulator throughput: images/s for a planned mission over a 200×200 m block.
+
+Target (issue 5): ≥ 10 images/s at 640×480 with shadows on 2 cores. Each row renders the first
+``--images`` captures of the same mission through ``simulate_captures`` (render, develop, JPEG,
+write, optional truth maps). ``cast share`` is the part of the time open3d spends casting primary
+and shadow rays; ``CPU ms/img`` is process + worker CPU time per image (load-independent-ish).
+
+    .venv/bin/python benchmarks/bench_capture.py [--images 60] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+
+def _cpu_s() -> float:
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def _mission(scene):  # type: ignore[no-untyped-def]
+    from ofs_mission.geo.area import load_area
+    from ofs_mission.geo.camera import load_camera
+    from ofs_mission.settings import PlanSettings
+    from ofs_mission.survey import plan_survey
+
+    return plan_survey(load_area(scene.area_geojson()), load_camera("mini4pro"), PlanSettings(altitude_m=70))
+
+
+def _cast_only(scene, width: int, shots, mission) -> float:  # type: ignore[no-untyped-def]
+    """Seconds per image spent in open3d alone (primary + shadow ray batches of the same size)."""
+    from ofs_mission.sitl.capture.simulate import _true_pose
+    from ofs_mission.sitl.render.camera import PinholeCamera
+    from ofs_mission.sitl.render.raycast import Renderer
+
+    cam = PinholeCamera.from_profile(mission.camera, width_px=width)
+    r = Renderer(scene.mesh, scene.textures)
+    rc = cam.unit_rays_camera()
+    t0 = time.perf_counter()
+    for shot in shots:
+        pose = _true_pose(scene, shot)
+        rays = np.empty((rc.shape[0], 6), np.float32)
+        rays[:, :3] = pose.position_m
+        rays[:, 3:] = rc @ pose.rotation_cw.T.astype(np.float32)
+        r.cast(rays)
+        r.occluded(rays)
+    return (time.perf_counter() - t0) / len(shots)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark table."""
+    from ofs_mission.sitl.capture.shots import shots_from_mission
+    from ofs_mission.sitl.capture.simulate import CaptureOptions, simulate_captures
+    from ofs_mission.sitl.render.raycast import Lighting
+    from ofs_mission.sitl.scene.world import generate_scene
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--images", type=int, default=60)
+    ap.add_argument("--quick", action="store_true", help="Only the 640×480 shadows row, 1 and 2 workers.")
+    args = ap.parse_args(argv)
+    scene = generate_scene(1, (200.0, 200.0), "block", max_height_m=60.0)
+    mission = _mission(scene)
+    all_shots = shots_from_mission(mission)
+    shots = all_shots[len(all_shots) // 3:][: args.images]  # skip lead-in photos outside the block
+    rows = [(640, True, False, 2), (640, True, False, 1)]
+    if not args.quick:
+        rows += [(640, False, False, 2), (640, True, True, 2), (320, True, False, 2), (320, True, True, 2)]
+    cores = len(os.sched_getaffinity(0))
+    print(f"capture benchmark: {len(shots)} images per row, {cores} CPU cores visible, "
+          f"load average {os.getloadavg()[0]:.2f}, scene {scene.meta['triangle_count']} triangles")
+    print(f"{'size':>8} {'shadows':>7} {'truth':>5} {'workers':>7} {'img/s':>7} {'CPU ms/img':>10} {'cast share':>10}")
+    cast_s = {w: _cast_only(scene, w, shots[:10], mission) for w in {r[0] for r in rows}}
+    for width, shadows, truth, workers in rows:
+        opts = CaptureOptions(width_px=width, truth_maps=truth, workers=workers,
+                              lighting=replace(Lighting(), shadows=shadows))
+        with tempfile.TemporaryDirectory() as tmp:
+            cpu0, t0 = _cpu_s(), time.perf_counter()
+            simulate_captures(mission, scene, shots, Path(tmp), opts)
+            wall, cpu = time.perf_counter() - t0, _cpu_s() - cpu0
+        rate = len(shots) / wall
+        share = cast_s[width] * rate / max(workers, 1)
+        print(f"{width}x{width * 3 // 4:<4} {str(shadows):>7} {str(truth):>5} {workers:>7} {rate:7.1f} "
+              f"{1000 * cpu / len(shots):10.0f} {share:10.0%}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,116 @@
+"""Fused per-pixel shading kernels (numba, parallel): the fast path of ``Renderer.shade``.
+
+They compute exactly what the numpy reference in ``raycast.py`` computes (tests compare the two):
+``prepare`` turns first hits into camera-facing normals and shadow rays, ``finish`` does the
+mip-mapped texture lookup, sun/sky/bounce lighting, Fresnel sky reflection and sun glint, and the
+sky colour for misses. One pass over the pixels instead of ~60 numpy temporaries.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # open3d brings an old TBB
+
+from numba import njit, prange  # noqa: E402
+
+_ZEN = (0.18, 0.32, 0.75)
+_HOR = (0.62, 0.72, 0.90)
+
+
+@njit(cache=True, inline="always")
+def _sky(dz: float, c: int) -> float:
+    e = math.sqrt(min(max(dz, 0.0), 1.0))
+    hor = _HOR[c]
+    return hor + (_ZEN[c] - hor) * e
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def prepare(t: np.ndarray, tri: np.ndarray, rays: np.ndarray, attr: np.ndarray, sun: np.ndarray,
+            normals: np.ndarray, cos_v: np.ndarray, cos_s: np.ndarray, shadow: np.ndarray) -> None:
+    """Camera-facing normals, |cos| to the viewer and the sun, and shadow rays of every hit."""
+    for i in prange(t.shape[0]):
+        k = tri[i]
+        if k < 0:
+            cos_s[i] = 0.0
+            cos_v[i] = 1.0
+            continue
+        nx, ny, nz = attr[k, 0], attr[k, 1], attr[k, 2]
+        c = nx * rays[i, 3] + ny * rays[i, 4] + nz * rays[i, 5]
+        if c > 0:
+            nx, ny, nz = -nx, -ny, -nz
+        normals[i, 0], normals[i, 1], normals[i, 2] = nx, ny, nz
+        cos_v[i] = abs(c)
+        cos_s[i] = max(nx * sun[0] + ny * sun[1] + nz * sun[2], 0.0)
+        for j in range(3):
+            shadow[i, j] = rays[i, j] + t[i] * rays[i, 3 + j] + 0.02 * normals[i, j]
+            shadow[i, 3 + j] = sun[j]
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def finish(t: np.ndarray, tri: np.ndarray, bary: np.ndarray, rays: np.ndarray, attr: np.ndarray,
+           normals: np.ndarray, cos_v: np.ndarray, cos_s: np.ndarray, vis: np.ndarray, flat: np.ndarray,
+           offsets: np.ndarray, sizes: np.ndarray, angle: np.ndarray, sun: np.ndarray, sun_irr: float,
+           sky_irr: float, out: np.ndarray) -> None:
+    """Radiance of every pixel (sky for misses)."""
+    levels = sizes.shape[0] - 1
+    per_pixel_angle = angle.shape[0] > 1
+    for i in prange(t.shape[0]):
+        k = tri[i]
+        if k < 0:
+            for c in range(3):
+                out[i, c] = _sky(rays[i, 5], c)
+            continue
+        a = angle[i] if per_pixel_angle else angle[0]
+        footprint = t[i] * a / max(cos_v[i], 0.25)
+        u = attr[k, 3] + bary[i, 0] * attr[k, 5] + bary[i, 1] * attr[k, 7]
+        v = attr[k, 4] + bary[i, 0] * attr[k, 6] + bary[i, 1] * attr[k, 8]
+        u -= math.floor(u)
+        v -= math.floor(v)
+        lod = min(math.log2(max(footprint * attr[k, 9], 1.0)), float(levels))
+        l0 = int(lod)
+        frac = lod - l0
+        l1 = min(l0 + 1, levels)
+        mat = int(attr[k, 11])
+        s0, s1 = sizes[l0], sizes[l1]
+        i0 = offsets[l0] + (mat * s0 + min(int(v * s0), s0 - 1)) * s0 + min(int(u * s0), s0 - 1)
+        i1 = offsets[l1] + (mat * s1 + min(int(v * s1), s1 - 1)) * s1 + min(int(u * s1), s1 - 1)
+        lit = 1.0 if vis[i] else 0.0
+        sky_w = 0.6 + 0.4 * normals[i, 2]
+        light = sun_irr * cos_s[i] * lit + (sky_irr - 0.08) * sky_w + 0.08
+        f0 = attr[k, 10]
+        fresnel, rz, glint = 0.0, 0.0, 0.0
+        if f0 > 0:
+            cv = 1.0 - cos_v[i]
+            fresnel = f0 + (1.0 - f0) * cv * cv * cv * cv * cv
+            dn = rays[i, 3] * normals[i, 0] + rays[i, 4] * normals[i, 1] + rays[i, 5] * normals[i, 2]
+            rx = rays[i, 3] - 2.0 * dn * normals[i, 0]
+            ry = rays[i, 4] - 2.0 * dn * normals[i, 1]
+            rz = rays[i, 5] - 2.0 * dn * normals[i, 2]
+            rs = min(max(rx * sun[0] + ry * sun[1] + rz * sun[2], -1.0), 1.0)
+            glint = sun_irr * 40.0 * math.exp(-((1.0 - rs) / 2e-3)) * lit
+        for c in range(3):
+            a0 = flat[i0, c]
+            diffuse = (a0 + frac * (flat[i1, c] - a0)) * light
+            if f0 > 0:
+                reflected = _sky(rz, c) if rz > 0 else 0.06
+                diffuse = (1.0 - fresnel) * diffuse + fresnel * (reflected * 1.2 + glint)
+            out[i, c] = diffuse
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def develop_pixels(x: np.ndarray, vignette: np.ndarray, gain_rgb: np.ndarray, full_well: float, read_noise: float,
+                   noise: np.ndarray, lut: np.ndarray, out: np.ndarray) -> None:
+    """Vignetting, exposure × white balance, Poisson–Gaussian noise and the sRGB LUT in one pass."""
+    h, w = x.shape[0], x.shape[1]
+    top = lut.shape[0] - 1
+    for r in prange(h):
+        for c in range(w):
+            vig = vignette[r, c]
+            for k in range(3):
+                s = min(max(x[r, c, k] * vig * gain_rgb[k], 0.0), 1.0)
+                s += math.sqrt(s / full_well + read_noise * read_noise) * noise[(r * w + c) * 3 + k]
+                idx = int(s * top + 0.5)
+                out[r, c, k] = lut[min(max(idx, 0), top)]
