@@ -35,6 +35,9 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/bench_plan.py
 	$(PY) benchmarks/bench_upload.py
+	$(PY) benchmarks/bench_reacq.py
+	$(PY) benchmarks/bench_service.py
+	$(PY) benchmarks/bench_dryrun.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -24,7 +24,7 @@ from ofs_mission.geo.camera import load_camera
 from ofs_mission.mission import Home
 from ofs_mission.reacq.build import build_reacq_mission
 from ofs_mission.reacq.config import ReacqConfig, ReacqLimits
-from ofs_mission.reacq.metrics import directional_support
+from ofs_mission.reacq.metrics import directional_support, view_direction_coverage
 from ofs_mission.reacq.ordering import order_rows
 from ofs_mission.reacq.plan import PlanState, prepare, select
 from ofs_mission.reacq.support import accept_rows
@@ -32,6 +32,7 @@ from ofs_mission.reacq.surface import splat_occluder
 from ofs_mission.reacq.synthetic import DEMO_BOXES, DEMO_ORIGIN, Box, box_world_samples, facade_targets, survey_captures
 from ofs_mission.settings import PlanSettings
 
+METHODS = ("ours", "five-direction", "five-dir-1row", "nearest-view")
 SCENES = {  # name: (buildings, half size m, targets, image budget)
     "demo3": (list(DEMO_BOXES), 70.0, 24, 150),
     "city9": (None, 110.0, 30, 200),
@@ -57,6 +58,8 @@ def method_rows(state: PlanState, method: str, budget: int) -> dict[int, list[in
         return {f: sorted(r) for f, r in state.selection.rows.items() if r}
     if method == "five-direction":
         return {f.index: list(range(len(f.rows))) for f in state.families if f.source == "five"}
+    if method == "five-dir-1row":  # the cheapest five-direction scan: each direction's middle row only
+        return {f.index: [len(f.rows) // 2] for f in state.families if f.source == "five"}
     return nearest_view_rows(state, budget)
 
 
@@ -108,7 +111,9 @@ def evaluate(state: PlanState, rows: dict[int, list[int]], cfg: ReacqConfig) -> 
     best = np.concatenate([tt.hs.max(axis=1) for tt in tables.values()])
     args = (cfg.stereo_min_deg, cfg.stereo_max_deg, cfg.kernel_sigma_deg)
     dsup = np.concatenate([directional_support(tt.hq, tt.hu, tt.normals, *args) for tt in tables.values()])
-    return {"best_pair": float(np.average(best, weights=w)), "directional": float(np.average(dsup, weights=w))}
+    cov = np.concatenate([view_direction_coverage(tt.hq, tt.hu, tt.normals) for tt in tables.values()])
+    return {"best_pair": float(np.average(best, weights=w)), "directional": float(np.average(dsup, weights=w)),
+            "direction_coverage": float(np.average(cov, weights=w))}
 
 
 def flight(state: PlanState, rows: dict[int, list[int]], camera, cfg: ReacqConfig) -> dict[str, float]:  # type: ignore[no-untyped-def]
@@ -122,7 +127,7 @@ def flight(state: PlanState, rows: dict[int, list[int]], camera, cfg: ReacqConfi
             "time_s": s.flight_time_s, "sorties": s.sortie_count}
 
 
-def run_scene(name: str, seed: int, camera) -> dict:  # type: ignore[no-untyped-def]
+def run_scene(name: str, seed: int, camera, oblique_pitch_deg: float) -> dict:  # type: ignore[no-untyped-def]
     """All methods on one seeded scene."""
     boxes, half, n_targets, budget = SCENES[name]
     boxes = boxes or city(3 if name == "city9" else 4, 70.0, seed)
@@ -130,7 +135,7 @@ def run_scene(name: str, seed: int, camera) -> dict:  # type: ignore[no-untyped-
     captures = survey_captures(DEMO_ORIGIN, half + 10, camera, PlanSettings(altitude_m=80, front_overlap=0.7,
                                                                             side_overlap=0.6))
     targets = facade_targets(surface, n_targets, DEMO_ORIGIN, seed=seed)
-    cfg = ReacqConfig(max_history_views=1000)
+    cfg = ReacqConfig(max_history_views=1000, oblique_pitch_deg=oblique_pitch_deg)
     limits = ReacqLimits(n_targets=n_targets, max_images=budget, max_path_m=5000, max_time_s=3000)
     state = prepare(targets, captures, surface, camera, limits, cfg, splat_occluder(surface), interval_mode=True)
     initial = evaluate(state, {}, cfg)
@@ -138,7 +143,7 @@ def run_scene(name: str, seed: int, camera) -> dict:  # type: ignore[no-untyped-
     out = {"scene": name, "seed": seed, "initial_captures": len(captures.records), "targets": n_targets,
            "initial": initial, "methods": {}}
     ours_images = state.selection.images
-    for method in ("ours", "five-direction", "nearest-view"):
+    for method in METHODS:
         rows = method_rows(state, method, ours_images)
         out["methods"][method] = {**flight(state, rows, camera, cfg), **evaluate(state, rows, cfg)}
     return out
@@ -147,10 +152,11 @@ def run_scene(name: str, seed: int, camera) -> dict:  # type: ignore[no-untyped-
 def summarise(res: dict) -> dict:
     """Ratios of ours to the five-direction scan (images saved, support kept, gain kept)."""
     o, f, i = res["methods"]["ours"], res["methods"]["five-direction"], res["initial"]
-    kept = {k: o[k] / f[k] for k in ("best_pair", "directional")}
+    kept = {k: o[k] / f[k] for k in ("best_pair", "directional", "direction_coverage")}
     gain = {k: (o[k] - i[k]) / max(f[k] - i[k], 1e-9) for k in ("best_pair", "directional")}
-    return {"fewer_images": 1.0 - o["images"] / f["images"], "support_kept": kept, "gain_kept": gain,
-            "target_met": (1.0 - o["images"] / f["images"]) >= 0.4 and min(kept.values()) >= 0.9}
+    fewer = 1.0 - o["images"] / f["images"]
+    return {"fewer_images": fewer, "support_kept": kept, "gain_kept": gain,
+            "target_met": fewer >= 0.4 and min(kept["best_pair"], kept["directional"]) >= 0.9}
 
 
 def plot(results: list[dict], path: Path) -> None:
@@ -160,12 +166,13 @@ def plot(results: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    methods = ("ours", "five-direction", "nearest-view")
+    methods = METHODS
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), dpi=110)
     x = np.arange(len(results))
     for k, m in enumerate(methods):
-        axes[0].bar(x + 0.27 * (k - 1), [r["methods"][m]["images"] for r in results], 0.27, label=m)
-        axes[1].bar(x + 0.27 * (k - 1), [r["methods"][m]["directional"] for r in results], 0.27, label=m)
+        off = 0.2 * (k - 1.5)
+        axes[0].bar(x + off, [r["methods"][m]["images"] for r in results], 0.2, label=m)
+        axes[1].bar(x + off, [r["methods"][m]["directional"] for r in results], 0.2, label=m)
     axes[1].scatter(x, [r["initial"]["directional"] for r in results], marker="_", s=600, color="black",
                     label="initial survey", zorder=5)
     for ax, title in zip(axes, ("images", "directional stereo support (error-weighted)"), strict=True):
@@ -183,28 +190,31 @@ def main() -> None:
     ap.add_argument("-o", "--output", default="eval_reacq_out")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--scenes", nargs="+", default=list(SCENES))
+    ap.add_argument("--oblique-pitch", type=float, default=-45.0,
+                    help="pitch of the four obliques (five-direction scan and our five-direction candidates)")
     args = ap.parse_args()
     camera = load_camera("mini4pro")
     results = []
     from tqdm import tqdm
 
     for name, seed in tqdm([(s, k) for s in args.scenes for k in args.seeds], desc="scenes"):
-        res = run_scene(name, seed, camera)
+        res = run_scene(name, seed, camera, args.oblique_pitch)
         res["summary"] = summarise(res)
         results.append(res)
-    head = ("scene", "method", "images", "path m", "time s", "best-pair", "direct.")
-    print("{:10s} {:15s} {:>6s} {:>7s} {:>7s} {:>9s} {:>8s}".format(*head))
+    head = ("scene", "method", "images", "path m", "time s", "best-pair", "direct.", "dir-cov")
+    print("{:10s} {:15s} {:>6s} {:>7s} {:>7s} {:>9s} {:>8s} {:>8s}".format(*head))
     for r in results:
         tag = f"{r['scene']}/s{r['seed']}"
         print(f"{tag:10s} {'initial':15s} {'':>6s} {'':>7s} {'':>7s} {r['initial']['best_pair']:9.3f} "
-              f"{r['initial']['directional']:8.3f}")
+              f"{r['initial']['directional']:8.3f} {r['initial']['direction_coverage']:8.3f}")
         for m, v in r["methods"].items():
             print(f"{'':10s} {m:15s} {v['images']:6d} {v['path_m']:7.0f} {v['time_s']:7.0f} {v['best_pair']:9.3f} "
-                  f"{v['directional']:8.3f}")
+                  f"{v['directional']:8.3f} {v['direction_coverage']:8.3f}")
         s = r["summary"]
         print(f"{'':10s} ours vs five-direction: {s['fewer_images']:.1%} fewer images, support kept "
               f"{s['support_kept']['best_pair']:.1%} (best pair) / {s['support_kept']['directional']:.1%} "
-              f"(directional), gain kept {s['gain_kept']['directional']:.1%}; target met: {s['target_met']}")
+              f"(directional) / {s['support_kept']['direction_coverage']:.1%} (direction coverage), "
+              f"gain kept {s['gain_kept']['directional']:.1%}; target met: {s['target_met']}")
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     (out / "eval_reacq.json").write_text(json.dumps(results, indent=1) + "\n")

@@ -9,4 +9,6 @@ echo "== ofs plan examples/eixample_block.geojson (Mini 4 Pro, 80 m, nadir + 4 o
   --side-overlap 0.7 --directions nadir,N,E,S,W --oblique-pitch -45 -o "$OUT/plan"
 echo
 echo "Open $OUT/plan/mission.png for the map; load $OUT/plan/mission.geojson in QGIS."
-if [ -x examples/demo_more.sh ]; then bash examples/demo_more.sh "$VENV" "$OUT"; fi
+echo
+echo "== the workstation loop: ofs serve + ofs app-sim for one sortie"
+bash examples/demo_service.sh "$VENV" "$OUT"

@@ -36,7 +36,7 @@ OFS_TOKEN=$(cat "$OUT/data/token")
 echo "   listening on $URL (token in $OUT/data/token)"
 
 echo "== ofs sim scene: a procedural city block to fly over"
-"$OFS" sim scene --size 160x120 --seed 1 -o "$OUT/scene" | tail -n 1
+"$OFS" sim scene --size 160x120 --seed 1 -o "$OUT/scene" | sed -n 1p
 
 echo "== POST /v1/surveys (area of the scene, Mini 4 Pro, 60 m, nadir + 4 obliques)"
 SURVEY=$("$PY" - "$URL" "$OUT" <<'EOF'

@@ -56,7 +56,7 @@ def command(server: str, survey_id: str, captures_dir: str, token: str | None, t
     total = sum(1 for r in load_captures(captures_dir).records if settings.sortie in (None, r.sortie))
     from tqdm import tqdm
 
-    with tqdm(total=total, unit="frame", desc="uploading", disable=as_json, leave=False) as bar:
+    with tqdm(total=total, unit="frame", desc="uploading", disable=True if as_json else None, leave=False) as bar:
         report = run_app_sim(server, secret, survey_id, Path(captures_dir), settings, progress=bar.update)
     result = request_feedback(server, secret, survey_id) if feedback else None
     if as_json:

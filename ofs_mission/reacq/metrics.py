@@ -64,3 +64,19 @@ def best_pair_support(hq: np.ndarray, hu: np.ndarray, lo_deg: float = 8.0, hi_de
         if len(q) >= 2:
             out[p] = float(pair_support(q[:, None], u[:, None, :], q[None, :], u[None, :, :], lo_deg, hi_deg).max())
     return out
+
+
+def view_direction_coverage(hq: np.ndarray, hu: np.ndarray, normals: np.ndarray, min_quality: float = 0.2,
+                            within_deg: float = 30.0) -> np.ndarray:
+    """(m,) share of a sample's canonical directions with a view of quality ≥ ``min_quality`` within ``within_deg``.
+
+    Independent of the stereo pair model: it only asks which viewing directions are observed at all.
+    """
+    out = np.zeros(len(hq))
+    cos_lim = math.cos(math.radians(within_deg))
+    for p in range(len(hq)):
+        good = hq[p] >= min_quality
+        c = canonical_directions(normals[p])
+        if good.any():
+            out[p] = float(((hu[p, good] @ c.T) >= cos_lim).any(axis=0).mean())
+    return out

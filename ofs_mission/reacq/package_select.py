@@ -41,6 +41,7 @@ class Selection:
 
     home_xy: np.ndarray
     model: FlightModel
+    battery_s: float = math.inf  # usable flight time of one battery (sortie)
     rows: dict[int, set[int]] = field(default_factory=dict)
     tour: list[tuple[Row, bool]] = field(default_factory=list)  # (row, flown end → start)
     images: int = 0
@@ -105,8 +106,13 @@ def _segment_times(model: FlightModel, dist: np.ndarray, speed: np.ndarray) -> n
     return np.where(dist <= 0, 0.0, np.where(dist >= speed * speed / a, cruise, short))
 
 
-def tour_cost(tour: list[tuple[Row, bool]], home_xy: np.ndarray, model: FlightModel) -> tuple[float, float]:
-    """(path length m, flight time s) of home → rows → home, straight 3-D transits, stops at every vertex."""
+def tour_cost(tour: list[tuple[Row, bool]], home_xy: np.ndarray, model: FlightModel,
+              battery_s: float = math.inf) -> tuple[float, float]:
+    """(path length m, flight time s) of home → rows → home, straight 3-D transits, stops at every vertex.
+
+    When the time exceeds one battery, each extra sortie adds a return to home and back from the
+    farthest strip end, and a landing and take-off (a conservative estimate of ``pack_sorties``).
+    """
     if not tour:
         return 0.0, 0.0
     home = np.array([[*home_xy, 0.0]])
@@ -121,8 +127,16 @@ def tour_cost(tour: list[tuple[Row, bool]], home_xy: np.ndarray, model: FlightMo
     turn = np.abs((np.diff(heading) + 180.0) % 360.0 - 180.0)
     time += turn.sum() / model.yaw_rate_deg_s + GIMBAL_SETTLE_S * np.count_nonzero(np.diff(pitch))
     top = float(starts[:, 2].max())
-    time += model.climb_time_s(top) + model.descent_time_s(top)
-    return float(hops.sum() + lengths.sum()), float(time)
+    cycle = model.climb_time_s(top) + model.descent_time_s(top)
+    path = float(hops.sum() + lengths.sum())
+    time += cycle
+    extra = math.ceil(time / battery_s) - 1 if math.isfinite(battery_s) else 0
+    if extra > 0:
+        far = float(np.linalg.norm(ends - home, axis=1).max())
+        path += extra * 2.0 * far
+        time += extra * (2.0 * float(_segment_times(model, np.array([far]), np.array([model.transit_speed_m_s]))[0])
+                         + cycle)
+    return path, float(time)
 
 
 def check_feasible(rows: list[Row], sel: Selection, limits: ReacqLimits) -> tuple[str | None, list]:
@@ -132,7 +146,7 @@ def check_feasible(rows: list[Row], sel: Selection, limits: ReacqLimits) -> tupl
     if any(not (limits.min_height_m - 1e-6 <= r.alt_m <= limits.max_height_m + 1e-6) for r in rows):
         return "height", []
     tour = insert_rows(sel.tour, rows, sel.home_xy)
-    path, time = tour_cost(tour, sel.home_xy, sel.model)
+    path, time = tour_cost(tour, sel.home_xy, sel.model, sel.battery_s)
     if path > limits.max_path_m:
         return "max_path_m", []
     if time > limits.max_time_s:

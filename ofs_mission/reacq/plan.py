@@ -136,7 +136,7 @@ def prepare(targets: TargetSet, captures: CaptureManifest | None, surface: Surfa
                                               cfg.coverage_fraction, cfg.group_weight_fraction)
     model = FlightModel.from_camera(camera)
     return PlanState(len(targets.regions), merged, arr, [r.id for r in chosen], tasks, families, tables, coverage,
-                     Selection(np.zeros(2), model),
+                     Selection(np.zeros(2), model, battery_s=camera.flight_time_s * (1.0 - cfg.reserve)),
                      support_before={t: sample_support(tt, cfg).copy() for t, tt in tables.items()},
                      history_before={t: (tt.hq.copy(), tt.hu.copy()) for t, tt in tables.items()})
 

@@ -75,7 +75,7 @@ def _targets(state: PlanState, cfg: ReacqConfig) -> list[dict[str, Any]]:
 def build_report(state: PlanState, mission: Mission, limits: ReacqLimits, cfg: ReacqConfig) -> dict[str, Any]:
     """The report dict (JSON-ready)."""
     sel = state.selection
-    est_path, est_time = tour_cost(state.order, sel.home_xy, sel.model)
+    est_path, est_time = tour_cost(state.order, sel.home_xy, sel.model, sel.battery_s)
     s = mission.summary
     n_rows = sum(len(f.rows) for f in state.families)
     stages = [e["stage"] for e in sel.log]
@@ -121,11 +121,14 @@ def render_reacq_png(mission: Mission, report: dict[str, Any], title: str = "") 
     frame = mission.frame
     home = np.array(frame.to_local(mission.home.lon_deg, mission.home.lat_deg))
     seen: set[str] = set()
+    others = [d for d in dict.fromkeys(leg.direction for leg in mission.legs) if d not in DIRECTION_COLOURS]
+    palette = plt.get_cmap("tab10")
+    colours = {**DIRECTION_COLOURS, **{d: palette((k + 5) % 10) for k, d in enumerate(others)}}
     for sortie in mission.sorties:
         route = [home]
         for leg in mission.sortie_legs(sortie.index):
             xy = frame.to_local_array(np.array([[lon, lat] for lat, lon in leg.photos]))
-            colour = DIRECTION_COLOURS.get(leg.direction, "#8c564b")
+            colour = colours[leg.direction]
             ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=2.0, label=None if leg.direction in seen else leg.direction)
             ax.scatter(xy[:, 0], xy[:, 1], s=6, color=colour, zorder=3)
             seen.add(leg.direction)

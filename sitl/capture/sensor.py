@@ -109,7 +109,7 @@ def _use_numba(backend: str) -> bool:
     if backend == "numpy":
         return False
     try:
-        import numba  # noqa: F401
+        import ofs_mission.sitl.render.kernels  # noqa: F401  (sets numba's threading layer first)
     except ImportError:
         if backend == "numba":
             raise

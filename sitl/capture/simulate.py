@@ -14,7 +14,10 @@ import io
 import json
 import logging
 import os
+import zipfile
+from collections import deque
 from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,6 +36,8 @@ from ofs_mission.sitl.scene.world import Scene
 
 log = logging.getLogger(__name__)
 TRUTH_SCHEMA = "ofs.capture-truth/1"
+MAX_PENDING_WRITES = 4
+POOL_MIN_IMAGES = 300  # below this, spawning render processes costs more than it saves
 FAR_OUTSIDE_M = 500.0  # beyond the modelled margin by this much, a capture cannot be meant for this scene
 DEFAULT_START_S = 1781949600.0  # 2026-06-20T10:00:00Z: fixed, so runs are reproducible
 
@@ -72,17 +77,21 @@ def simulate_captures(mission: Mission, scene: Scene, shots: list[Shot], out_dir
     gnss = GnssError(options.noise, np.random.default_rng(np.random.SeedSequence([options.seed, 0x6175])))
     names = [f"DJI_{i + 1:04d}.JPG" if len(shots) < 10000 else f"DJI_{i + 1:05d}.JPG" for i in range(len(shots))]
     poses = [_true_pose(scene, shot) for shot in shots]
-    jobs = [(i, names[i], shots[i], poses[i]) for i in range(len(shots))]
-    workers = options.workers or (1 if len(shots) < 40 else min(2, len(os.sched_getaffinity(0))))
-    records, truths, hits, sheet = [], [], [], []
     step = max(1, len(shots) // 16)
+    jobs = [(i, names[i], shots[i], poses[i], i % step == 0) for i in range(len(shots))]
+    workers = options.workers or (2 if len(shots) >= POOL_MIN_IMAGES else 1)
+    workers = max(1, min(workers, len(os.sched_getaffinity(0))))
+    records: list[CaptureRecord] = []
+    truths: list[dict[str, Any]] = []
+    hits: list[float] = []
+    sheet: list[np.ndarray] = []
     for i, (sha, hit, exposure, thumb) in enumerate(_render_all(jobs, scene, camera, options, out_dir, workers)):
         shot, pose = shots[i], poses[i]
         hits.append(hit)
         rng = np.random.default_rng(np.random.SeedSequence([options.seed, i, 0x9E55]))
         records.append(_record(i, names[i], shot, pose, scene, camera, mission, gnss, rng, options, sha))
         truths.append(_truth_entry(names[i], shot, pose, scene, camera, exposure, hit, options.truth_maps))
-        if i % step == 0 and len(sheet) < 16:
+        if thumb is not None and len(sheet) < 16:
             sheet.append(thumb)
         if progress:
             progress(1)
@@ -99,20 +108,31 @@ def simulate_captures(mission: Mission, scene: Scene, shots: list[Shot], out_dir
 
 
 def _render_all(jobs: list[tuple], scene: Scene, camera: PinholeCamera, options: CaptureOptions, out_dir: Path,
-                workers: int) -> Iterator[tuple[str, float, dict, np.ndarray]]:
+                workers: int) -> Iterator[tuple[str, float, dict, np.ndarray | None]]:
     """Render jobs in order, in this process or in ``workers`` spawned processes (bounded in flight)."""
     init = (scene.mesh, scene.textures, camera, options, out_dir, 1 if workers > 1 else options.threads)
     if workers <= 1:
         _init_worker(*init)
+        pending: deque[Future] = deque()
         try:
-            yield from (_render_job(job) for job in jobs)
+            with ThreadPoolExecutor(max_workers=1) as writer:  # file writes overlap the next render
+                _WORKER["writer"] = writer
+                for job in jobs:
+                    result, write = _render_job(job)
+                    pending.append(write)
+                    while len(pending) > MAX_PENDING_WRITES:
+                        pending.popleft().result()
+                    yield result
+                while pending:
+                    pending.popleft().result()
         finally:
             _WORKER.clear()
         return
     import multiprocessing as mp
 
     with mp.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=init) as pool:
-        yield from pool.imap(_render_job, jobs, chunksize=2)
+        for result, _ in pool.imap(_render_job, jobs, chunksize=2):
+            yield result
 
 
 _WORKER: dict[str, Any] = {}
@@ -120,13 +140,20 @@ _WORKER: dict[str, Any] = {}
 
 def _init_worker(mesh: Any, textures: np.ndarray, camera: PinholeCamera, options: CaptureOptions, out_dir: Path,
                  threads: int) -> None:
+    if threads == 1:
+        try:
+            from ofs_mission.sitl.render import kernels
+
+            kernels.set_threads(1)
+        except ImportError:
+            pass
     _WORKER.update(renderer=Renderer(mesh, textures, threads=threads), camera=camera, options=options,
                    out_dir=out_dir, rays=camera.unit_rays_camera())
 
 
-def _render_job(job: tuple) -> tuple[str, float, dict, np.ndarray]:
-    """Render, develop and write one image (and its truth maps); returns sha256, hit fraction, exposure."""
-    i, name, shot, pose = job
+def _render_job(job: tuple) -> tuple[tuple[str, float, dict, np.ndarray | None], Future | None]:
+    """Render, develop and write one image (and its truth maps): (sha256, hit fraction, exposure, thumb)."""
+    i, name, shot, pose, want_thumb = job
     w = _WORKER
     options: CaptureOptions = w["options"]
     frame = w["renderer"].render(w["camera"], pose, options.lighting, w["rays"], truth=options.truth_maps)
@@ -134,8 +161,14 @@ def _render_job(job: tuple) -> tuple[str, float, dict, np.ndarray]:
     blur = _blur(pose, shot, w["camera"], frame, options.sensor)
     image, exposure = develop(frame.radiance, rng, options.sensor, blur)
     jpeg = _encode_jpeg(image, options.sensor.jpeg_quality)
-    _write_image(w["out_dir"], name, jpeg, frame, options.truth_maps)
-    return hashlib.sha256(jpeg).hexdigest(), float(np.mean(frame.triangle >= 0)), exposure, image[::2, ::2]
+    args = (w["out_dir"], name, jpeg, frame, options.truth_maps)
+    write = None
+    if "writer" in w:
+        write = w["writer"].submit(_write_image, *args)
+    else:
+        _write_image(*args)
+    thumb = image[::2, ::2].copy() if want_thumb else None
+    return (hashlib.sha256(jpeg).hexdigest(), float(np.mean(frame.triangle >= 0)), exposure, thumb), write
 
 
 def _check_inside(scene: Scene, shots: list[Shot]) -> None:
@@ -220,10 +253,19 @@ def _encode_jpeg(image: np.ndarray, quality: int) -> bytes:
 def _write_image(out_dir: Path, name: str, jpeg: bytes, frame: Frame, maps: bool) -> None:
     atomic_write_bytes(out_dir / name, jpeg)
     if maps:
-        buf = io.BytesIO()
-        np.savez_compressed(buf, depth_m=frame.depth_m, triangle=frame.triangle, material=frame.material,
-                            normal=np.round(frame.normal * 127).astype(np.int8), sunlit=frame.sunlit)
-        atomic_write_bytes(out_dir / "truth" / f"{Path(name).stem}.npz", buf.getvalue())
+        arrays = {"depth_m": frame.depth_m, "triangle": frame.triangle, "material": frame.material,
+                  "normal": np.round(frame.normal * 127).astype(np.int8), "sunlit": frame.sunlit}
+        atomic_write_bytes(out_dir / "truth" / f"{Path(name).stem}.npz", npz_bytes(arrays))
+
+
+def npz_bytes(arrays: dict[str, np.ndarray], level: int = 1) -> bytes:
+    """An ``.npz`` (readable by ``np.load``) deflated at a fast level: truth maps are written per image."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=level) as zf:
+        for key, arr in arrays.items():
+            with zf.open(f"{key}.npy", "w") as fh:
+                np.lib.format.write_array(fh, np.ascontiguousarray(arr), allow_pickle=False)
+    return buf.getvalue()
 
 
 def _write_truth(truth_dir: Path, scene: Scene, camera: PinholeCamera, options: CaptureOptions,

@@ -12,9 +12,16 @@ import math
 import os
 
 import numpy as np
+
 os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # open3d brings an old TBB
 
-from numba import njit, prange  # noqa: E402
+from numba import njit, prange, set_num_threads  # noqa: E402
+
+
+def set_threads(count: int) -> None:
+    """Threads the kernels may use (1 inside each render worker process)."""
+    set_num_threads(count)
+
 
 _ZEN = (0.18, 0.32, 0.75)
 _HOR = (0.62, 0.72, 0.90)

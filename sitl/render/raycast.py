@@ -10,6 +10,7 @@ radiance; the sensor model (``ofs_mission.sitl.capture.sensor``) turns it into a
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,7 +65,7 @@ class Renderer:
         import open3d as o3d  # heavy optional import, only where rendering happens
 
         self._o3d = o3d
-        self.threads = threads
+        self.threads = threads or len(os.sched_getaffinity(0))
         self.backend = _pick_backend(backend)
         self.mesh = mesh
         self._scene = o3d.t.geometry.RaycastingScene(nthreads=threads)
@@ -235,7 +236,7 @@ def _pick_backend(name: str) -> str:
     if name == "numpy":
         return name
     try:
-        import numba  # noqa: F401
+        import ofs_mission.sitl.render.kernels  # noqa: F401  (sets numba's threading layer first)
     except ImportError:
         if name == "numba":
             raise

@@ -109,3 +109,16 @@ def test_cli_bad_input_is_one_line_and_writes_nothing(inputs, capsys, patch, mes
     err = capsys.readouterr().err.strip()
     assert err.startswith("error:") and message in err and "\n" not in err
     assert not out.exists()
+
+
+def test_photos_lie_on_the_strips_only(planned):
+    mission, _ = planned
+    frame = mission.frame
+    for leg in mission.legs:
+        a, b = (np.array(frame.to_local(w.lon_deg, w.lat_deg)) for w in leg.waypoints)
+        photos = frame.to_local_array(np.array([[lon, lat] for lat, lon in leg.photos]))
+        d = b - a
+        t = np.clip((photos - a) @ d / (d @ d), 0.0, 1.0)
+        assert np.max(np.linalg.norm(photos - (a + t[:, None] * d), axis=1)) < 0.01
+        assert np.linalg.norm(photos[0] - a) < 0.01 and np.linalg.norm(photos[-1] - b) < 0.01
+    assert all(not s.approach_paths or all(len(p) == 0 for p in s.approach_paths) for s in mission.sorties)

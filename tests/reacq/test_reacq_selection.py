@@ -133,3 +133,13 @@ def test_tsp_keeps_a_better_input_order():
     initial = [(rows[0], False), (rows[1], True)]
     out = order_rows(rows, np.zeros(2), initial=initial)
     assert transit_length_m(out, np.zeros(2)) <= transit_length_m(initial, np.zeros(2)) + 1e-9
+
+
+def test_tour_cost_adds_a_return_per_extra_sortie(camera):
+    model = FlightModel.from_camera(camera)
+    tour = [(row(k, 0, 100.0 * k, n=20), False) for k in range(1, 6)]
+    path1, time1 = tour_cost(tour, np.zeros(2), model)
+    path2, time2 = tour_cost(tour, np.zeros(2), model, battery_s=time1 / 2.5)  # three sorties
+    far = max(np.hypot(*r.end_xy) for r, _ in tour)
+    assert path2 - path1 == pytest.approx(2 * 2 * np.hypot(far, 40.0), rel=1e-6)
+    assert time2 > time1

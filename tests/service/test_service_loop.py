@@ -90,7 +90,7 @@ def test_one_sortie_progress(service, svc, tmp_path):
     survey = svc.create_survey(service, area=svc.BLOCK_AREA)
     mission = svc.fetch_mission(service, survey["id"])
     assert len(mission.sorties) >= 2
-    write_placeholder_captures(mission, tmp_path / "caps")
+    write_placeholder_captures(mission, tmp_path / "caps")  # every sortie: --sortie must pick one
     last = len(mission.sorties) - 1
     report = svc.app_sim(service, survey["id"], tmp_path / "caps", "--sortie", str(last), "--no-feedback",
                          "--format", "plan")

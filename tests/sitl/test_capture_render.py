@@ -137,3 +137,22 @@ def test_capture_motion_blur_direction_and_length():
     out = motion_blur(img, (0.0, 4.0))
     column = out[:, 10, 0]
     assert math.isclose(float(column.sum()), 1.0, rel_tol=1e-6) and np.count_nonzero(column) == 5
+
+
+def test_capture_numba_fast_path_matches_numpy_reference():
+    from ofs_mission.sitl.scene.world import generate_scene
+
+    scene = generate_scene(5, (120.0, 120.0), "lakeside", max_height_m=50.0)
+    fast = Renderer(scene.mesh, scene.textures, backend="numba")
+    ref = Renderer(scene.mesh, scene.textures, backend="numpy")
+    for heading, pitch in ((0.0, -90.0), (200.0, -40.0), (75.0, -15.0)):  # the last one sees the sky
+        pose = CameraPose(position_m=(10.0, -70.0, 45.0), heading_deg=heading, pitch_deg=pitch)
+        a, b = fast.render(CAMERA, pose, Lighting()), ref.render(CAMERA, pose, Lighting())
+        assert np.array_equal(a.triangle, b.triangle)
+        close = np.abs(a.radiance - b.radiance).max(axis=-1) < 1e-3
+        assert close.mean() > 0.999  # a handful of shadow-edge / texel-boundary pixels may differ
+        assert np.mean(a.sunlit == b.sunlit) > 0.999
+    rad = a.radiance
+    img_a, info_a = develop(rad, np.random.default_rng(4), SensorModel(), backend="numba")
+    img_b, info_b = develop(rad, np.random.default_rng(4), SensorModel(), backend="numpy")
+    assert info_a == info_b and np.abs(img_a.astype(int) - img_b).max() <= 1

@@ -178,3 +178,13 @@ def test_capture_bad_inputs_are_one_line_errors(world, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "outside the scene" in err and "Traceback" not in err
     assert not out.exists()
+
+
+def test_capture_worker_pool_writes_the_same_images(world, tmp_path):
+    _, scene, mission = world
+    shots = shots_from_mission(mission)[20:26]
+    base = CaptureOptions(width_px=96, truth_maps=False)
+    one = simulate_captures(mission, scene, shots, tmp_path / "one", replace(base, workers=1))
+    two = simulate_captures(mission, scene, shots, tmp_path / "two", replace(base, workers=2))
+    assert [r.sha256 for r in one.manifest.records] == [r.sha256 for r in two.manifest.records]
+    assert one.manifest == two.manifest
