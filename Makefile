@@ -38,6 +38,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_reacq.py
 	$(PY) benchmarks/bench_service.py
 	$(PY) benchmarks/bench_dryrun.py
+	$(PY) benchmarks/bench_capture.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

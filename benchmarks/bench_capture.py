@@ -3,7 +3,8 @@
 Target (issue 5): ≥ 10 images/s at 640×480 with shadows on 2 cores. Each row renders the first
 ``--images`` captures of the same mission through ``simulate_captures`` (render, develop, JPEG,
 write, optional truth maps). ``cast share`` is the part of the time open3d spends casting primary
-and shadow rays; ``CPU ms/img`` is process + worker CPU time per image (load-independent-ish).
+and shadow rays; ``CPU ms/img`` is process + worker CPU time per image. The 2-worker row includes
+spawning the two render processes (a few seconds), which only pays off for long runs.
 
     .venv/bin/python benchmarks/bench_capture.py [--images 60] [--quick]
 """
@@ -72,14 +73,17 @@ def main(argv: list[str] | None = None) -> int:
     mission = _mission(scene)
     all_shots = shots_from_mission(mission)
     shots = all_shots[len(all_shots) // 3:][: args.images]  # skip lead-in photos outside the block
-    rows = [(640, True, False, 2), (640, True, False, 1)]
+    rows = [(640, True, False, 1)]
     if not args.quick:
-        rows += [(640, False, False, 2), (640, True, True, 2), (320, True, False, 2), (320, True, True, 2)]
+        rows += [(640, False, False, 1), (640, True, True, 1), (320, True, False, 1), (320, True, True, 1),
+                 (640, True, False, 2)]
     cores = len(os.sched_getaffinity(0))
     print(f"capture benchmark: {len(shots)} images per row, {cores} CPU cores visible, "
           f"load average {os.getloadavg()[0]:.2f}, scene {scene.meta['triangle_count']} triangles")
-    print(f"{'size':>8} {'shadows':>7} {'truth':>5} {'workers':>7} {'img/s':>7} {'CPU ms/img':>10} {'cast share':>10}")
     cast_s = {w: _cast_only(scene, w, shots[:10], mission) for w in {r[0] for r in rows}}
+    for w, sec in sorted(cast_s.items()):
+        print(f"open3d alone (primary + shadow batch) at {w} px wide: {1 / sec:.1f} img/s ceiling")
+    print(f"{'size':>8} {'shadows':>7} {'truth':>5} {'workers':>7} {'img/s':>7} {'CPU ms/img':>10} {'cast share':>10}")
     for width, shadows, truth, workers in rows:
         opts = CaptureOptions(width_px=width, truth_maps=truth, workers=workers,
                               lighting=replace(Lighting(), shadows=shadows))

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -173,24 +172,36 @@ def plan_reacquisition(targets: TargetSet, captures: CaptureManifest | None, sur
                        ) -> tuple[Mission, dict]:
     """Plan complementary reacquisition strips for the worst regions; returns the mission and its report."""
     from ofs_mission.reacq.report import build_report
+    from ofs_mission.settings import PlanSettings
     from ofs_mission.survey import capture_mode_for
 
     cfg = config or ReacqConfig()
     if occluder is None and cfg.occlusion == "splat" and len(surface.points):
         occluder = splat_occluder(surface)
-    from ofs_mission.settings import PlanSettings
-
     interval_mode = capture_mode_for(camera, PlanSettings()) == "interval"
     state = prepare(targets, captures, surface, camera, limits, cfg, occluder, interval_mode, progress)
     select(state, limits, cfg)
     state.order = order_rows(state.selection.all_rows(), np.zeros(2), initial=state.selection.tour)
     home = Home(lat_deg=targets.origin.lat_deg, lon_deg=targets.origin.lon_deg, alt_amsl_m=targets.origin.alt_m)
-    mission = build_reacq_mission(state.order, targets.origin.frame(), home, camera, cfg, interval_mode,
-                                  state.targets["pos"][:, :2])
+
+    def build() -> Mission:
+        return build_reacq_mission(state.order, targets.origin.frame(), home, camera, cfg, interval_mode,
+                                   state.targets["pos"][:, :2])
+
+    mission, trimmed = build(), 0
+    while not _within(mission, limits) and len(state.selection.log) > trimmed + 1:
+        # the tour estimate is conservative, so this is rare: drop the last accepted packages' strips
+        last = state.selection.log[-1 - trimmed]
+        state.order = [(r, rev) for r, rev in state.order if not (r.family == last["family"] and r.row in last["rows"])]
+        trimmed += 1
+        mission = build()
     log.info("reacquisition: %d strips, %d images", len(mission.legs), mission.summary.image_count)
-    return mission, build_report(state, mission, limits, cfg)
+    report = build_report(state, mission, limits, cfg)
+    report["selection"]["trimmed_packages"] = trimmed  # > 0: support_after is an upper bound
+    return mission, report
 
 
-def finite(x: float) -> float:
-    """A JSON-safe float (NaN/inf → 0)."""
-    return float(x) if math.isfinite(x) else 0.0
+def _within(mission: Mission, limits: ReacqLimits) -> bool:
+    s = mission.summary
+    return s.image_count <= limits.max_images and s.path_length_m <= limits.max_path_m and \
+        s.flight_time_s <= limits.max_time_s

@@ -50,7 +50,7 @@ MATERIALS: tuple[Material, ...] = (
              difficulty="repetitive"),
     Material(id=11, name="foliage", albedo_rgb=(0.05, 0.13, 0.03), texture_m=2.5, specular=0.0, difficulty="rich"),
     Material(id=12, name="bark", albedo_rgb=(0.12, 0.08, 0.05), texture_m=1.0, specular=0.0, difficulty="rich"),
-    Material(id=13, name="field", albedo_rgb=(0.20, 0.22, 0.10), texture_m=10.0, specular=0.0, difficulty="rich"),
+    Material(id=13, name="field", albedo_rgb=(0.20, 0.22, 0.10), texture_m=24.0, specular=0.0, difficulty="rich"),
     Material(id=14, name="concrete", albedo_rgb=(0.50, 0.49, 0.47), texture_m=3.0, specular=0.0,
              difficulty="weak"),
     Material(id=15, name="marking", albedo_rgb=(0.80, 0.80, 0.78), texture_m=1.0, specular=0.0,

@@ -122,3 +122,15 @@ def test_photos_lie_on_the_strips_only(planned):
         assert np.max(np.linalg.norm(photos - (a + t[:, None] * d), axis=1)) < 0.01
         assert np.linalg.norm(photos[0] - a) < 0.01 and np.linalg.norm(photos[-1] - b) < 0.01
     assert all(not s.approach_paths or all(len(p) == 0 for p in s.approach_paths) for s in mission.sorties)
+
+
+def test_final_mission_is_checked_against_the_limits(planned):
+    from ofs_mission.reacq.plan import _within
+
+    mission, report = planned
+    s = mission.summary
+    assert report["selection"]["trimmed_packages"] == 0  # the tour estimate is conservative here
+    assert report["estimate"]["path_length_m"] >= s.path_length_m
+    assert _within(mission, ReacqLimits())
+    assert not _within(mission, ReacqLimits(max_images=s.image_count - 1))
+    assert not _within(mission, ReacqLimits(max_time_s=s.flight_time_s - 1.0))
