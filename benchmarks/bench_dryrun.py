@@ -5,29 +5,20 @@ Run: .venv/bin/python benchmarks/bench_dryrun.py   (the dry run of a 1 km² surv
 
 from __future__ import annotations
 
-import math
 import tempfile
 import time
 
+from bench_plan import square_area  # noqa: E402  (benchmarks/ is on sys.path when run as a script)
 from rich.console import Console
 from rich.table import Table
 
 from ofs_mission.geo.area import load_area
 from ofs_mission.geo.camera import load_camera
-from ofs_mission.geo.frame import LocalFrame
 from ofs_mission.settings import PlanSettings
 from ofs_mission.sitl.dryrun import dry_run
 from ofs_mission.sitl.dryrun_report import build_report
 from ofs_mission.sitl.kinematic import fly_kinematic
 from ofs_mission.survey import plan_survey
-
-
-def square_area(km2: float) -> dict:
-    """A square of ``km2`` around Zurich, as GeoJSON."""
-    half = math.sqrt(km2) * 1000 / 2
-    frame = LocalFrame(origin_lat_deg=47.37, origin_lon_deg=8.54)
-    ring = [list(frame.to_wgs84(x, y)) for x, y in ((-half, -half), (half, -half), (half, half), (-half, half))]
-    return {"type": "Polygon", "coordinates": [ring + [ring[0]]]}
 
 
 def main() -> None:

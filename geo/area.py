@@ -45,7 +45,7 @@ class SurveyArea:
 
     def to_geojson(self) -> dict[str, Any]:
         """GeoJSON geometry with JSON-native lists, so it round-trips through a file unchanged."""
-        return _lists(dict(mapping(self.geometry_wgs84)))
+        return json_lists(dict(mapping(self.geometry_wgs84)))
 
 
 def load_area(source: str | Path | dict, max_area_km2: float = DEFAULT_MAX_AREA_KM2) -> SurveyArea:
@@ -161,11 +161,12 @@ def _check_validity(geometry: Polygon | MultiPolygon) -> None:
     raise InvalidAreaError(f"invalid polygon: {reason}")
 
 
-def _lists(obj: Any) -> Any:
+def json_lists(obj: Any) -> Any:
+    """Tuples → lists throughout (shapely's ``mapping`` gives tuples; JSON gives lists), so dicts compare equal."""
     if isinstance(obj, dict):
-        return {k: _lists(v) for k, v in obj.items()}
+        return {k: json_lists(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_lists(v) for v in obj]
+        return [json_lists(v) for v in obj]
     return obj
 
 

@@ -150,6 +150,7 @@ class CaptureManifest:
 
     @property
     def schema(self) -> str:
+        """Always ``ofs.captures/1``."""
         return SCHEMA
 
     def frame(self) -> LocalFrame:

@@ -7,8 +7,11 @@ import tempfile
 from pathlib import Path
 
 
-def atomic_write_bytes(path: Path, data: bytes, mode: int = 0o644) -> None:
-    """Write ``data`` to a temp file beside ``path``, fsync, then rename over ``path`` (file mode ``mode``)."""
+def atomic_write_bytes(path: Path, data: bytes, mode: int = 0o644, fsync_dir: bool = False) -> None:
+    """Write ``data`` to a temp file beside ``path``, fsync, then rename over ``path`` (file mode ``mode``).
+
+    With ``fsync_dir`` the directory is synced too, so the rename itself survives a power cut.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
@@ -21,6 +24,12 @@ def atomic_write_bytes(path: Path, data: bytes, mode: int = 0o644) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    if fsync_dir:
+        dir_fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)
+        finally:
+            os.close(dir_fd)
 
 
 def atomic_write_text(path: Path, text: str, mode: int = 0o644) -> None:

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import io
-
 import numpy as np
 
 from ofs_mission.mission import Mission
+from ofs_mission.plotting import finish_map_png, plot_home
 
 DIRECTION_COLOURS = {"nadir": "#1f77b4", "N": "#d62728", "E": "#2ca02c", "S": "#ff7f0e", "W": "#9467bd"}
 
@@ -42,16 +41,7 @@ def render_mission_png(mission: Mission, title: str | None = None) -> bytes:
         x, y = frame.to_local(first.lon_deg, first.lat_deg)
         ax.scatter([x], [y], marker="D", s=60, facecolor="none", edgecolor="black", zorder=5)
         ax.annotate(f"sortie {sortie.index + 1}", (x, y), xytext=(5, 5), textcoords="offset points", fontsize=8)
-    hx, hy = frame.to_local(mission.home.lon_deg, mission.home.lat_deg)
-    ax.scatter([hx], [hy], marker="*", s=250, color="gold", edgecolor="black", zorder=6, label="home")
+    plot_home(ax, mission)
     s = mission.summary
-    ax.set_title(title or f"{s.image_count} photos · {s.sortie_count} sorties · {s.flight_time_s / 60:.1f} min")
-    ax.set_xlabel("east [m]")
-    ax.set_ylabel("north [m]")
-    ax.set_aspect("equal")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", bbox_inches="tight")
-    plt.close(fig)
-    return buf.getvalue()
+    return finish_map_png(fig, ax, title or f"{s.image_count} photos · {s.sortie_count} sorties · "
+                                            f"{s.flight_time_s / 60:.1f} min")

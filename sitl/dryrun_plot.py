@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import io
-
 import numpy as np
 
 from ofs_mission.mission import Mission
+from ofs_mission.plotting import finish_map_png, plot_home
 from ofs_mission.sitl.dryrun_overlap import planned_path_local
 from ofs_mission.sitl.dryrun_report import DryRunReport
 from ofs_mission.sitl.flightlog import SortieFlight
@@ -38,21 +37,11 @@ def render_dryrun_png(mission: Mission, flights: list[SortieFlight], report: Dry
         if len(missed):
             ax.scatter(missed[:, 0], missed[:, 1], s=28, marker="x", color="red", zorder=5,
                        label="missed photo" if not any(f.missed for f in flights[:k]) else None)
-    hx, hy = mission.frame.to_local(mission.home.lon_deg, mission.home.lat_deg)
-    ax.scatter([hx], [hy], marker="*", s=250, color="gold", edgecolor="black", zorder=6, label="home")
+    plot_home(ax, mission)
     taken_n = sum(s.photos_taken for s in report.sorties)
     missed_n = sum(s.photos_missed for s in report.sorties)
     verdict = "OK" if report.ok else f"{len(report.problems)} problem(s)"
-    ax.set_title(f"dry run ({report.engine}): {taken_n} photos, {missed_n} missed · {verdict}")
-    ax.set_xlabel("east [m]")
-    ax.set_ylabel("north [m]")
-    ax.set_aspect("equal")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", bbox_inches="tight")
-    plt.close(fig)
-    return buf.getvalue()
+    return finish_map_png(fig, ax, f"dry run ({report.engine}): {taken_n} photos, {missed_n} missed · {verdict}")
 
 
 def _area(ax, mission: Mission) -> None:  # type: ignore[no-untyped-def]

@@ -17,6 +17,7 @@ import numpy as np
 
 from ofs_mission.errors import MissionFormatError
 from ofs_mission.mission import Mission
+from ofs_mission.power import PowerModel
 from ofs_mission.sitl.dryrun_overlap import (
     DirectionOverlap,
     direction_overlaps,
@@ -24,7 +25,6 @@ from ofs_mission.sitl.dryrun_overlap import (
     position_errors_m,
 )
 from ofs_mission.sitl.flightlog import SortieFlight
-from ofs_mission.power import PowerModel
 
 SCHEMA = "ofs.dryrun/1"
 OVERLAP_TOLERANCE = 0.02  # realised overlap may fall this far (absolute) below the request

@@ -25,6 +25,7 @@ def parse_size(text: str) -> tuple[float, float]:
 
 
 def parse_floats(text: str, name: str, count: tuple[int, ...]) -> list[float]:
+    """``A,B[,C]`` → floats, with a one-line error naming the option."""
     try:
         values = [float(p) for p in text.split(",")]
     except ValueError:
@@ -97,10 +98,12 @@ def scene_cmd(seed: int, size: str, preset: str, max_height: float, anchor: str 
               help="Per-pixel depth/normal/id maps in truth/ (poses are always written).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Noise seed.")
 @click.option("--limit", type=int, default=None, help="Render only the first N captures.")
+@click.option("--workers", type=int, default=1, show_default=True,
+              help="Render processes (1 = this process, already multi-threaded).")
 @output_dir_option
 def capture_cmd(mission_file: str, scene_dir: str, flight: str | None, scale: float, width: int | None,
                 gps_sigma: float, gps_correlation: float, sun: str, shadows: bool, motion_blur: bool,
-                truth_maps: bool, seed: int, limit: int | None, output_dir: str) -> None:
+                truth_maps: bool, seed: int, limit: int | None, workers: int, output_dir: str) -> None:
     """Render every capture of MISSION_FILE in SCENE_DIR into OUTPUT (images, captures.json, truth/)."""
     from dataclasses import replace
 
@@ -126,7 +129,7 @@ def capture_cmd(mission_file: str, scene_dir: str, flight: str | None, scale: fl
     if limit is not None:
         shots = shots[:max(0, limit)]
     options = CaptureOptions(
-        scale=scale, width_px=width, seed=seed, truth_maps=truth_maps,
+        scale=scale, width_px=width, seed=seed, truth_maps=truth_maps, workers=max(1, workers),
         sensor=replace(SensorModel(), motion_blur=motion_blur),
         noise=replace(PoseNoise(), horizontal_sigma_m=gps_sigma, vertical_sigma_m=2 * gps_sigma,
                       correlation_s=gps_correlation),

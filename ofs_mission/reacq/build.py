@@ -15,6 +15,7 @@ from shapely.geometry import MultiPoint, mapping
 
 from ofs_mission.errors import ReacquisitionError
 from ofs_mission.flight_time import FlightModel
+from ofs_mission.geo.area import json_lists
 from ofs_mission.geo.camera import Camera
 from ofs_mission.geo.footprint import compute_footprint
 from ofs_mission.geo.frame import LocalFrame
@@ -130,12 +131,5 @@ def _area(plans: list[ReacqLegPlan], targets_xy: np.ndarray, frame: LocalFrame) 
     geo = shapely.transform(hull, frame.to_wgs84_array)
     gj = mapping(geo)
     area = float(hull.area) if math.isfinite(hull.area) else 0.0
-    return {"type": gj["type"], "coordinates": _lists(gj["coordinates"])}, area
+    return {"type": gj["type"], "coordinates": json_lists(gj["coordinates"])}, area
 
-
-def _lists(obj):  # type: ignore[no-untyped-def]
-    if isinstance(obj, (list, tuple)):
-        if obj and isinstance(obj[0], (int, float)):
-            return [round(float(v), 9) for v in obj]
-        return [_lists(v) for v in obj]
-    return obj

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import io
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ofs_mission.mission import Mission
+from ofs_mission.plotting import finish_map_png
 from ofs_mission.reacq.config import ReacqConfig, ReacqLimits
 from ofs_mission.reacq.grouping import DIRECTION_BINS
 from ofs_mission.reacq.metrics import directional_support
@@ -138,14 +138,5 @@ def render_reacq_png(mission: Mission, report: dict[str, Any], title: str = "") 
                 label="transit" if sortie.index == 0 else None)
     ax.scatter([home[0]], [home[1]], marker="*", s=250, color="gold", edgecolor="black", zorder=6, label="home")
     s = mission.summary
-    ax.set_title(title or f"reacquisition: {len(mission.legs)} strips, {s.image_count} images, "
-                          f"{s.path_length_m:.0f} m, {s.flight_time_s / 60:.1f} min")
-    ax.set_xlabel("east [m]")
-    ax.set_ylabel("north [m]")
-    ax.set_aspect("equal")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", bbox_inches="tight")
-    plt.close(fig)
-    return buf.getvalue()
+    return finish_map_png(fig, ax, title or f"reacquisition: {len(mission.legs)} strips, {s.image_count} images, "
+                                            f"{s.path_length_m:.0f} m, {s.flight_time_s / 60:.1f} min")

@@ -20,6 +20,7 @@ from shapely.geometry import Polygon, mapping, shape
 
 from ofs_mission.captures import CaptureRecord
 from ofs_mission.errors import GeometryError
+from ofs_mission.geo.area import json_lists
 from ofs_mission.geo.footprint import compute_footprint
 from ofs_mission.mission import Leg, Mission
 
@@ -80,7 +81,7 @@ def assess_coverage(mission: Mission, records: tuple[CaptureRecord, ...] | list[
             gaps_local[direction] = gap
             for part in getattr(gap, "geoms", [gap]):
                 wgs = shapely.transform(part, mission.frame.to_wgs84_array)
-                features.append({"type": "Feature", "geometry": _lists(mapping(wgs)),
+                features.append({"type": "Feature", "geometry": json_lists(mapping(wgs)),
                                  "properties": {"kind": "gap", "direction": direction,
                                                 "area_m2": round(part.area, 1)}})
     report = {
@@ -184,10 +185,3 @@ def _stats(values: list[float]) -> dict[str, Any]:
         return {"count": 0, "min": None, "median": None}
     return {"count": len(values), "min": round(min(values), 3), "median": round(float(np.median(values)), 3)}
 
-
-def _lists(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {k: _lists(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_lists(v) for v in obj]
-    return obj

@@ -10,19 +10,17 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 import re
 import secrets
 import shutil
 import sqlite3
-import tempfile
 import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ofs_mission.fileio import atomic_write_text
+from ofs_mission.fileio import atomic_write_bytes, atomic_write_text
 
 log = logging.getLogger(__name__)
 SERVER_ID = re.compile(r"^[0-9a-f]{12}$")
@@ -265,22 +263,8 @@ class Store:
 
 
 def durable_write(path: Path, data: bytes) -> None:
-    """Temp file in the same directory, fsync, rename, fsync the directory."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    dir_fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
+    """Temp file in the same directory, fsync, rename, fsync the directory (frames are private: 0600)."""
+    atomic_write_bytes(path, data, mode=0o600, fsync_dir=True)
 
 
 def _capture(row: tuple) -> StoredCapture:

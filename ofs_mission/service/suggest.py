@@ -14,6 +14,7 @@ import shapely
 from shapely.geometry import mapping
 
 from ofs_mission.errors import OfsError
+from ofs_mission.geo.area import json_lists
 from ofs_mission.mission import Mission
 from ofs_mission.mission_geojson import mission_to_geojson
 
@@ -33,7 +34,7 @@ def suggest_reacquisition(mission: Mission, gaps_local: dict[str, Any]) -> dict[
     area_wgs = shapely.transform(area_local, mission.frame.to_wgs84_array)
     settings = replace(mission.settings, directions=tuple(gaps_local))
     try:
-        plan = plan_survey(load_area(_lists(mapping(area_wgs))), mission.camera, settings, mission.home)
+        plan = plan_survey(load_area(json_lists(mapping(area_wgs))), mission.camera, settings, mission.home)
     except OfsError as exc:
         log.warning("no reacquisition suggestion: %s", exc)
         return {"planner": "survey-of-gaps", "error": str(exc)}
@@ -49,10 +50,3 @@ def suggest_reacquisition(mission: Mission, gaps_local: dict[str, Any]) -> dict[
         "mission": plan.to_dict(),
     }
 
-
-def _lists(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {k: _lists(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_lists(v) for v in obj]
-    return obj

@@ -33,6 +33,7 @@ class SensorModel:
     jpeg_quality: int = 92
 
     def to_dict(self) -> dict:
+        """JSON form (recorded in truth/poses.json)."""
         return asdict(self)
 
 
@@ -48,6 +49,7 @@ class PoseNoise:
     correlation_s: float = 20.0
 
     def to_dict(self) -> dict:
+        """JSON form (recorded in truth/poses.json)."""
         return asdict(self)
 
 

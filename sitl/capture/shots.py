@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -73,12 +73,16 @@ def shots_from_flight(path: str | Path, mission: Mission) -> list[Shot]:
         raise MissionFormatError(f"{path}: no rows with event == 'photo' (nothing to render)")
     matcher = _LegMatcher(mission)
     shots: list[Shot] = []
+    offset = 0.0  # a log whose clock restarts per sortie is made monotonic (file order is flight order)
     for n, row in enumerate(photos):
         try:
-            shots.append(_shot_from_row(row, mission, matcher))
+            shot = _shot_from_row(row, mission, matcher)
         except (KeyError, ValueError) as exc:
             raise MissionFormatError(f"{path}: photo row {n + 1}: bad value ({exc})") from None
-    return sorted(shots, key=lambda s: s.time_s)
+        if shots and shot.time_s + offset < shots[-1].time_s:
+            offset = shots[-1].time_s - shot.time_s + BATTERY_SWAP_S
+        shots.append(replace(shot, time_s=shot.time_s + offset))
+    return shots
 
 
 def _read_rows(path: Path) -> list[dict[str, str]]:
@@ -144,6 +148,7 @@ class _LegMatcher:
         self.sortie_of = {li: s.index for s in mission.sorties for li in s.leg_indices}
 
     def match(self, lat: float, lon: float, heading: float, pitch: float) -> tuple[int, int]:
+        """(leg index, photo index) of the nearest planned photo."""
         x, y = self.frame.to_local(lon, lat)
         _, i = self.tree.query(np.hstack([[x, y], _view_features(heading, pitch)]))
         return self.keys[int(i)]

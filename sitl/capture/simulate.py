@@ -37,7 +37,6 @@ from ofs_mission.sitl.scene.world import Scene
 log = logging.getLogger(__name__)
 TRUTH_SCHEMA = "ofs.capture-truth/1"
 MAX_PENDING_WRITES = 4
-POOL_MIN_IMAGES = 300  # below this, spawning render processes costs more than it saves
 FAR_OUTSIDE_M = 500.0  # beyond the modelled margin by this much, a capture cannot be meant for this scene
 DEFAULT_START_S = 1781949600.0  # 2026-06-20T10:00:00Z: fixed, so runs are reproducible
 
@@ -55,7 +54,7 @@ class CaptureOptions:
     seed: int = 0
     start_time_s: float = DEFAULT_START_S
     threads: int = 0
-    workers: int = 0  # render processes; 0 = auto (2 for large runs)
+    workers: int = 1  # >1: spawned render processes (callers need an ``if __name__ == "__main__"`` guard)
 
 
 @dataclass(frozen=True)
@@ -79,8 +78,7 @@ def simulate_captures(mission: Mission, scene: Scene, shots: list[Shot], out_dir
     poses = [_true_pose(scene, shot) for shot in shots]
     step = max(1, len(shots) // 16)
     jobs = [(i, names[i], shots[i], poses[i], i % step == 0) for i in range(len(shots))]
-    workers = options.workers or (2 if len(shots) >= POOL_MIN_IMAGES else 1)
-    workers = max(1, min(workers, len(os.sched_getaffinity(0))))
+    workers = max(1, min(options.workers, len(os.sched_getaffinity(0))))
     records: list[CaptureRecord] = []
     truths: list[dict[str, Any]] = []
     hits: list[float] = []

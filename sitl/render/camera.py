@@ -37,6 +37,7 @@ class PinholeCamera:
 
     @property
     def matrix(self) -> np.ndarray:
+        """3×3 intrinsic matrix K."""
         return np.array([[self.fx_px, 0.0, self.cx_px], [0.0, self.fy_px, self.cy_px], [0.0, 0.0, 1.0]])
 
     @property

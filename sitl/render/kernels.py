@@ -56,6 +56,16 @@ def prepare(t: np.ndarray, tri: np.ndarray, rays: np.ndarray, attr: np.ndarray, 
             shadow[i, 3 + j] = sun[j]
 
 
+@njit(cache=True, parallel=True)
+def gather_rows(rows: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """``rows[index]`` for (N, 6) float32 rays, in parallel."""
+    out = np.empty((index.shape[0], rows.shape[1]), rows.dtype)
+    for i in prange(index.shape[0]):
+        for j in range(rows.shape[1]):
+            out[i, j] = rows[index[i], j]
+    return out
+
+
 @njit(cache=True, parallel=True, fastmath=True)
 def finish(t: np.ndarray, tri: np.ndarray, bary: np.ndarray, rays: np.ndarray, attr: np.ndarray,
            normals: np.ndarray, cos_v: np.ndarray, cos_s: np.ndarray, vis: np.ndarray, flat: np.ndarray,

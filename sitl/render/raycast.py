@@ -112,8 +112,8 @@ class Renderer:
 
     def cast(self, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """First hits of (N, 6) rays: distance t (inf on miss), triangle id (−1 on miss), barycentric (u, v)."""
-        ans = self._scene.cast_rays(self._o3d.core.Tensor(np.ascontiguousarray(rays, np.float32)),
-                                    nthreads=self.threads)
+        tensor = self._o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, np.float32))  # no copy
+        ans = self._scene.cast_rays(tensor, nthreads=self.threads)
         t = ans["t_hit"].numpy()
         tri = ans["primitive_ids"].numpy().view(np.int32)
         tri[~np.isfinite(t)] = -1
@@ -121,8 +121,8 @@ class Renderer:
 
     def occluded(self, rays: np.ndarray) -> np.ndarray:
         """Whether anything lies along each of (N, 6) rays (shadow test)."""
-        tensor = self._o3d.core.Tensor(np.ascontiguousarray(rays, np.float32))
-        return self._scene.test_occlusions(tensor, nthreads=self.threads).numpy().astype(bool)
+        tensor = self._o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, np.float32))
+        return self._scene.test_occlusions(tensor, nthreads=self.threads).numpy().view(bool)
 
     def shade(self, rays: np.ndarray, pixel_angle_rad: float | np.ndarray,
               lighting: Lighting) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -144,7 +144,8 @@ class Renderer:
         kernels.prepare(t, tri, rays, self._attr, sun, normals, cos_v, cos_s, shadow)
         vis = cos_s > 0
         if lighting.shadows and vis.any():
-            vis[vis] = ~self.occluded(shadow[vis])
+            index = np.flatnonzero(vis)
+            vis[index] = ~self.occluded(kernels.gather_rows(shadow, index))
         angle = np.atleast_1d(np.asarray(pixel_angle_rad, np.float32))
         out = np.empty((n, 3), np.float32)
         kernels.finish(t, tri, bary, rays, self._attr, normals, cos_v, cos_s, vis, self._flat, self._offsets,

@@ -29,6 +29,7 @@ class Building:
 
     @property
     def height_m(self) -> float:
+        """Top of the highest box."""
         return max(b.z1 for b in self.boxes)
 
 
@@ -81,6 +82,7 @@ class Layout:
 
     @property
     def extent(self) -> Rect:
+        """The scene square (x0, y0, x1, y1) centred on the anchor."""
         sx, sy = self.size_m
         return (-sx / 2, -sy / 2, sx / 2, sy / 2)
 

@@ -28,6 +28,7 @@ class Material:
     difficulty: str  # "rich" | "weak" | "repetitive" | "view_dependent"
 
     def to_dict(self) -> dict:
+        """JSON form (scene.json ``materials``)."""
         return asdict(self)
 
 

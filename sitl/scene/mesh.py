@@ -36,6 +36,7 @@ class Box:
                 & (p[:, 2] >= self.z0 - margin_m) & (p[:, 2] <= self.z1 + margin_m))
 
     def to_list(self) -> list[float]:
+        """[x0, y0, x1, y1, z0, z1] (the scene.json form)."""
         return [self.x0, self.y0, self.x1, self.y1, self.z0, self.z1]
 
 
@@ -50,6 +51,7 @@ class TriMesh:
 
     @property
     def triangle_count(self) -> int:
+        """Number of triangles."""
         return int(self.triangles.shape[0])
 
     def corners(self) -> np.ndarray:
@@ -63,6 +65,7 @@ class TriMesh:
         return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
 
     def areas(self) -> np.ndarray:
+        """(T,) triangle areas in m²."""
         c = self.corners()
         return 0.5 * np.linalg.norm(np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]), axis=1)
 
@@ -76,6 +79,7 @@ class MeshBuilder:
         self._mats: list[int] = []
 
     def triangle(self, corners: np.ndarray, uvs: np.ndarray, material: int) -> None:
+        """One triangle: (3, 3) corners, (3, 2) UVs, a material id."""
         self._corners.append(np.asarray(corners, np.float64))
         self._uvs.append(np.asarray(uvs, np.float32))
         self._mats.append(material)

@@ -43,10 +43,12 @@ class Scene:
 
     @property
     def ground_alt_amsl_m(self) -> float:
+        """Altitude of the ground (z = 0) above mean sea level."""
         return float(self.meta["anchor"]["alt_amsl_m"])
 
     @property
     def extent_m(self) -> tuple[float, float, float, float]:
+        """The scene square (x0, y0, x1, y1) in local metres, without the margin."""
         sx, sy = self.meta["size_m"]
         return (-sx / 2, -sy / 2, sx / 2, sy / 2)
 

@@ -80,12 +80,12 @@ CRASHER = textwrap.dedent("""
     if point == "during-write":
         def dying_fsync(fd):
             os._exit(9)
-        storage.os.fsync = dying_fsync
+        os.fsync = dying_fsync  # the os module is shared: this reaches the store's writer
     elif point == "before-commit":
         def dying_replace(a, b):
             real_replace(a, b)
             os._exit(9)
-        storage.os.replace = dying_replace
+        os.replace = dying_replace
     store = storage.Store(data_dir)
     data = b"\\xff\\xd8\\xff" + os.urandom(5000)
     store.add_capture(survey_id, "c1", 0, 0, hashlib.sha256(data).hexdigest(), "m", {}, data, "image/jpeg", ".jpg")

@@ -188,3 +188,16 @@ def test_capture_worker_pool_writes_the_same_images(world, tmp_path):
     two = simulate_captures(mission, scene, shots, tmp_path / "two", replace(base, workers=2))
     assert [r.sha256 for r in one.manifest.records] == [r.sha256 for r in two.manifest.records]
     assert one.manifest == two.manifest
+
+
+def test_capture_flight_log_clock_restarting_per_sortie_stays_monotonic(world, tmp_path):
+    _, _, mission = world
+    planned = shots_from_mission(mission)[:4]
+    path = tmp_path / "restart.csv"
+    rows = ["time_s,lat_deg,lon_deg,alt_m,heading_deg,gimbal_pitch_deg,event"]
+    for k, s in enumerate(planned):
+        t = 10.0 + 2 * (k % 2)  # two "sorties", each starting its clock at 10 s
+        rows.append(f"{t},{s.lat_deg},{s.lon_deg},{s.alt_rel_m},{s.heading_deg},{s.gimbal_pitch_deg},photo")
+    path.write_text("\n".join(rows) + "\n")
+    times = [s.time_s for s in shots_from_flight(path, mission)]
+    assert times[0] == 10.0 and times[1] == 12.0 and times[2] > times[1] and times[3] == times[2] + 2.0

@@ -16,6 +16,7 @@ from ofs_mission.errors import MissionFormatError
 from ofs_mission.geo.area import load_area
 from ofs_mission.geo.camera import load_camera
 from ofs_mission.mission import Mission, save_mission
+from ofs_mission.power import PowerModel
 from ofs_mission.settings import PlanSettings
 from ofs_mission.sitl.dryrun import dry_run
 from ofs_mission.sitl.dryrun_report import DryRunReport, load_report
@@ -27,7 +28,6 @@ from ofs_mission.sitl.flightlog import (
     read_flight_log,
     write_flight_log,
 )
-from ofs_mission.power import PowerModel
 from ofs_mission.survey import plan_survey
 
 AREA = {"type": "Polygon", "coordinates": [[[8.54, 47.37], [8.5408, 47.37], [8.5408, 47.3706], [8.54, 47.3706],
