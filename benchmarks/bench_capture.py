@@ -2,9 +2,9 @@
 
 Target (issue 5): ≥ 10 images/s at 640×480 with shadows on 2 cores. Each row renders the first
 ``--images`` captures of the same mission through ``simulate_captures`` (render, develop, JPEG,
-write, optional truth maps). ``cast share`` is the part of the time open3d spends casting primary
-and shadow rays; ``CPU ms/img`` is process + worker CPU time per image. The 2-worker row includes
-spawning the two render processes (a few seconds), which only pays off for long runs.
+write, optional truth maps). ``cast share`` is the part of the wall time that open3d alone would
+need for the primary and (full-size) shadow batches; ``CPU ms/img`` is process + worker CPU time
+per image. The 2-worker row includes spawning two render processes (seconds): only long runs gain.
 
     .venv/bin/python benchmarks/bench_capture.py [--images 60] [--quick]
 """
@@ -38,8 +38,8 @@ def _mission(scene):  # type: ignore[no-untyped-def]
     return plan_survey(load_area(scene.area_geojson()), load_camera("mini4pro"), PlanSettings(altitude_m=70))
 
 
-def _cast_only(scene, width: int, shots, mission) -> float:  # type: ignore[no-untyped-def]
-    """Seconds per image spent in open3d alone (primary + shadow ray batches of the same size)."""
+def _cast_only(scene, width: int, shots, mission) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    """Seconds per image open3d alone spends on the primary batch and on a full-size shadow batch."""
     from ofs_mission.sitl.capture.simulate import _true_pose
     from ofs_mission.sitl.render.camera import PinholeCamera
     from ofs_mission.sitl.render.raycast import Renderer
@@ -47,15 +47,18 @@ def _cast_only(scene, width: int, shots, mission) -> float:  # type: ignore[no-u
     cam = PinholeCamera.from_profile(mission.camera, width_px=width)
     r = Renderer(scene.mesh, scene.textures)
     rc = cam.unit_rays_camera()
-    t0 = time.perf_counter()
+    primary = shadow = 0.0
     for shot in shots:
         pose = _true_pose(scene, shot)
         rays = np.empty((rc.shape[0], 6), np.float32)
         rays[:, :3] = pose.position_m
         rays[:, 3:] = rc @ pose.rotation_cw.T.astype(np.float32)
+        t0 = time.perf_counter()
         r.cast(rays)
+        t1 = time.perf_counter()
         r.occluded(rays)
-    return (time.perf_counter() - t0) / len(shots)
+        primary, shadow = primary + t1 - t0, shadow + time.perf_counter() - t1
+    return primary / len(shots), shadow / len(shots)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -81,8 +84,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"capture benchmark: {len(shots)} images per row, {cores} CPU cores visible, "
           f"load average {os.getloadavg()[0]:.2f}, scene {scene.meta['triangle_count']} triangles")
     cast_s = {w: _cast_only(scene, w, shots[:10], mission) for w in {r[0] for r in rows}}
-    for w, sec in sorted(cast_s.items()):
-        print(f"open3d alone (primary + shadow batch) at {w} px wide: {1 / sec:.1f} img/s ceiling")
+    for w, (prim, shad) in sorted(cast_s.items()):
+        print(f"open3d alone at {w} px wide: primary {1000 * prim:.0f} ms + full shadow batch {1000 * shad:.0f} ms"
+              f" → ceiling {1 / (prim + shad):.1f} img/s with shadows, {1 / prim:.1f} without")
     print(f"{'size':>8} {'shadows':>7} {'truth':>5} {'workers':>7} {'img/s':>7} {'CPU ms/img':>10} {'cast share':>10}")
     for width, shadows, truth, workers in rows:
         opts = CaptureOptions(width_px=width, truth_maps=truth, workers=workers,
@@ -92,7 +96,8 @@ def main(argv: list[str] | None = None) -> int:
             simulate_captures(mission, scene, shots, Path(tmp), opts)
             wall, cpu = time.perf_counter() - t0, _cpu_s() - cpu0
         rate = len(shots) / wall
-        share = cast_s[width] * rate / max(workers, 1)
+        prim, shad = cast_s[width]
+        share = (prim + (shad if shadows else 0.0)) * rate / max(workers, 1)
         print(f"{width}x{width * 3 // 4:<4} {str(shadows):>7} {str(truth):>5} {workers:>7} {rate:7.1f} "
               f"{1000 * cpu / len(shots):10.0f} {share:10.0%}")
     return 0

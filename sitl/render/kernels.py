@@ -2,8 +2,8 @@
 
 They compute exactly what the numpy reference in ``raycast.py`` computes (tests compare the two):
 ``prepare`` turns first hits into camera-facing normals and shadow rays, ``finish`` does the
-mip-mapped texture lookup, sun/sky/bounce lighting, Fresnel sky reflection and sun glint, and the
-sky colour for misses. One pass over the pixels instead of ~60 numpy temporaries.
+mip-mapped texture lookup, sun/sky/bounce lighting, the Fresnel mix with the mirrored radiance (or
+the sky) and a sun glint, and the sky colour for misses. One pass over the pixels instead of ~60 numpy temporaries.
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ def gather_rows(rows: np.ndarray, index: np.ndarray) -> np.ndarray:
 def finish(t: np.ndarray, tri: np.ndarray, bary: np.ndarray, rays: np.ndarray, attr: np.ndarray,
            normals: np.ndarray, cos_v: np.ndarray, cos_s: np.ndarray, vis: np.ndarray, flat: np.ndarray,
            offsets: np.ndarray, sizes: np.ndarray, angle: np.ndarray, sun: np.ndarray, sun_irr: float,
-           sky_irr: float, out: np.ndarray) -> None:
+           sky_irr: float, reflection: np.ndarray, use_reflection: bool, out: np.ndarray) -> None:
     """Radiance of every pixel (sky for misses)."""
     levels = sizes.shape[0] - 1
     per_pixel_angle = angle.shape[0] > 1
@@ -112,7 +112,10 @@ def finish(t: np.ndarray, tri: np.ndarray, bary: np.ndarray, rays: np.ndarray, a
             a0 = flat[i0, c]
             diffuse = (a0 + frac * (flat[i1, c] - a0)) * light
             if f0 > 0:
-                reflected = _sky(rz, c) if rz > 0 else 0.06
+                if use_reflection:
+                    reflected = reflection[i, c]
+                else:
+                    reflected = _sky(rz, c) if rz > 0 else 0.06
                 diffuse = (1.0 - fresnel) * diffuse + fresnel * (reflected * 1.2 + glint)
             out[i, c] = diffuse
 

@@ -3,7 +3,8 @@
 Primary rays find the surface, its UVs and material; albedo comes from a mip-mapped texture lookup
 (level from the pixel's footprint on the surface); diffuse light is sun (shadow-tested with a second
 ray batch) plus sky and ground bounce; specular materials (glass, water) mix in a Fresnel-weighted
-reflection of the sky and a sun glint, so they look different from every viewpoint. Output is linear
+one-bounce reflection (a secondary ray batch: the mirrored buildings, trees or sky) and a sun glint,
+so they look different from every viewpoint. Output is linear
 radiance; the sensor model (``ofs_mission.sitl.capture.sensor``) turns it into an 8-bit image.
 """
 
@@ -11,7 +12,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -32,6 +33,7 @@ class Lighting:
     sun_irradiance: float = 2.2
     sky_irradiance: float = 0.6
     shadows: bool = True
+    reflections: bool = True  # glass and water mirror the scene (one bounce), not only the sky
 
     @property
     def sun_direction(self) -> np.ndarray:
@@ -80,6 +82,7 @@ class Renderer:
         for m in MATERIALS:
             tile_m[m.id], spec[m.id] = m.texture_m, m.specular
         self._specular = spec
+        self._spec_tri = np.append(spec[mesh.material] > 0, False)  # index −1 (a miss) → False
         # One gather per pixel fetches everything shading needs about its triangle.
         uv = mesh.uvs.astype(np.float32)
         mat = mesh.material.astype(np.int64)
@@ -147,11 +150,25 @@ class Renderer:
             index = np.flatnonzero(vis)
             vis[index] = ~self.occluded(kernels.gather_rows(shadow, index))
         angle = np.atleast_1d(np.asarray(pixel_angle_rad, np.float32))
+        reflection = np.zeros((1, 3), np.float32)
+        spec = np.flatnonzero(self._spec_tri[tri]) if lighting.reflections else np.empty(0, np.int64)
+        if spec.size:
+            reflection = np.zeros((n, 3), np.float32)
+            reflection[spec] = self._bounce(shadow[spec, :3], rays[spec, 3:], normals[spec],
+                                            angle[spec] if angle.size > 1 else angle[0], lighting)
         out = np.empty((n, 3), np.float32)
         kernels.finish(t, tri, bary, rays, self._attr, normals, cos_v, cos_s, vis, self._flat, self._offsets,
                        self._sizes, angle, sun, np.float32(lighting.sun_irradiance),
-                       np.float32(lighting.sky_irradiance), out)
+                       np.float32(lighting.sky_irradiance), reflection, bool(spec.size), out)
         return out, t, tri, vis
+
+    def _bounce(self, points: np.ndarray, d: np.ndarray, n: np.ndarray, angle: float | np.ndarray,
+                lighting: Lighting) -> np.ndarray:
+        """Radiance seen in the mirror direction from ``points`` (one bounce: no shadows, no further mirrors)."""
+        r = d - 2.0 * np.einsum("ij,ij->i", d, n)[:, None] * n
+        rays = np.ascontiguousarray(np.hstack([points, r]), np.float32)
+        secondary = replace(lighting, shadows=False, reflections=False)
+        return self.shade(rays, 2.0 * np.asarray(angle, np.float32), secondary)[0]
 
     def _shade_numpy(self, rays: np.ndarray, pixel_angle_rad: float | np.ndarray,
                      lighting: Lighting) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -192,18 +209,24 @@ class Renderer:
         light = (np.float32(lighting.sun_irradiance) * cos_s * vis
                  + np.float32(lighting.sky_irradiance - 0.08) * sky_w + np.float32(0.08))
         albedo *= light[:, None]
-        out[hit] = self._specular_mix(albedo, n, d, cos_v, attr[:, 10], vis, s, lighting)
+        points = rays[hit, :3] + th[:, None] * d + np.float32(0.02) * n
+        out[hit] = self._specular_mix(albedo, n, d, cos_v, attr[:, 10], vis, s, lighting, points, angle)
         return out, t, tri, sunlit
 
     def _specular_mix(self, diffuse: np.ndarray, n: np.ndarray, d: np.ndarray, cos_v: np.ndarray,
-                      f0_all: np.ndarray, vis: np.ndarray, s: np.ndarray, lighting: Lighting) -> np.ndarray:
+                      f0_all: np.ndarray, vis: np.ndarray, s: np.ndarray, lighting: Lighting,
+                      points: np.ndarray, angle: float | np.ndarray) -> np.ndarray:
         spec = np.flatnonzero(f0_all > 0)
         if spec.size == 0:
             return diffuse
         f0, ns, ds = f0_all[spec], n[spec], d[spec]
         fresnel = f0 + (1.0 - f0) * (1.0 - cos_v[spec]) ** 5
         r = ds - 2.0 * np.einsum("ij,ij->i", ds, ns)[:, None] * ns
-        reflected = np.where(r[:, 2:3] > 0, sky_radiance(r), np.float32(0.06))
+        if lighting.reflections:
+            a = angle[spec] if isinstance(angle, np.ndarray) else angle
+            reflected = self._bounce(points[spec], ds, ns, a, lighting)
+        else:
+            reflected = np.where(r[:, 2:3] > 0, sky_radiance(r), np.float32(0.06))
         glint = lighting.sun_irradiance * 40.0 * np.exp(-((1.0 - np.clip(r @ s, -1, 1)) / 2e-3)) * vis[spec]
         mixed = (1.0 - fresnel[:, None]) * diffuse[spec] + fresnel[:, None] * (reflected * 1.2 + glint[:, None])
         diffuse[spec] = mixed

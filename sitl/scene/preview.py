@@ -29,7 +29,7 @@ def render_top_down(scene: Scene, max_px: int = 800) -> np.ndarray:
     rays[:, 5] = -1.0
     renderer = Renderer(scene.mesh, scene.textures)
     radiance, t, _tri, _lit = renderer.shade(rays, px_m / np.maximum(t_guess(rays), 1.0), Lighting())
-    gain = 0.18 / max(float(np.median(radiance.mean(axis=1))), 1e-4)
+    gain = 0.2 / max(float(radiance.mean()), 1e-4)  # the capture simulator's auto-exposure target
     return to_srgb8(radiance * gain).reshape(h, w, 3)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -156,3 +157,18 @@ def test_capture_numba_fast_path_matches_numpy_reference():
     img_a, info_a = develop(rad, np.random.default_rng(4), SensorModel(), backend="numba")
     img_b, info_b = develop(rad, np.random.default_rng(4), SensorModel(), backend="numpy")
     assert info_a == info_b and np.abs(img_a.astype(int) - img_b).max() <= 1
+
+
+def test_capture_water_mirrors_the_building_only_with_reflections():
+    water = material_id("water")
+    mb = MeshBuilder()
+    mb.ground_rect(-200, -200, 200, 200, water)
+    mb.box(Box(-10.0, 20.0, 10.0, 30.0, 0.0, 40.0), material_id("brick"), ROOF)
+    r = Renderer(mb.build(), make_textures(0))
+    pose = CameraPose(position_m=(0.0, -40.0, 20.0), heading_deg=0.0, pitch_deg=-20.0)
+    on = r.render(CAMERA, pose, Lighting(sun_azimuth_deg=180.0))
+    off = r.render(CAMERA, pose, replace(Lighting(sun_azimuth_deg=180.0), reflections=False))
+    changed = np.abs(on.radiance - off.radiance).max(axis=-1) > 1e-3
+    assert changed.sum() > 500 and np.all(on.material[changed] == water)
+    # the mirrored brick is redder than the mirrored sky
+    assert on.radiance[changed][:, 0].mean() > off.radiance[changed][:, 0].mean()
