@@ -6,7 +6,6 @@ because a wrong polygon is the commonest way to fly the wrong block.
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from dataclasses import dataclass
@@ -19,6 +18,7 @@ from shapely.geometry import MultiPolygon, Polygon, mapping, shape
 from shapely.validation import explain_validity
 
 from ofs_mission.errors import InvalidAreaError
+from ofs_mission.fileio import read_json
 from ofs_mission.geo.frame import LocalFrame
 
 DEFAULT_MAX_AREA_KM2 = 5.0
@@ -69,13 +69,7 @@ def load_area(source: str | Path | dict, max_area_km2: float = DEFAULT_MAX_AREA_
 
 
 def _read_geojson(path: str | Path) -> dict:
-    path = Path(path)
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InvalidAreaError(f"{path}: no such file") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InvalidAreaError(f"{path}: not valid JSON ({exc})") from None
+    return read_json(Path(path), InvalidAreaError, "file")
 
 
 def _geometry_from_geojson(data: Any) -> Polygon | MultiPolygon:

@@ -206,13 +206,9 @@ def load_captures(path: str | Path) -> CaptureManifest:
     path = Path(path)
     if path.is_dir():
         path = path / DEFAULT_FILE_NAME
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise CaptureFormatError(f"{path}: no such capture manifest") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CaptureFormatError(f"{path}: not valid JSON ({exc})") from None
-    return CaptureManifest.from_dict(data)
+    from ofs_mission.fileio import read_json
+
+    return CaptureManifest.from_dict(read_json(path, CaptureFormatError, "capture manifest"))
 
 
 def _build(cls: type, data: Any, where: str) -> Any:

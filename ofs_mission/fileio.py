@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
+from typing import Any
 
 
 def atomic_write_bytes(path: Path, data: bytes, mode: int = 0o644, fsync_dir: bool = False) -> None:
@@ -34,3 +36,13 @@ def atomic_write_bytes(path: Path, data: bytes, mode: int = 0o644, fsync_dir: bo
 
 def atomic_write_text(path: Path, text: str, mode: int = 0o644) -> None:
     atomic_write_bytes(path, text.encode("utf-8"), mode)
+
+
+def read_json(path: Path, error: type[Exception], what: str) -> Any:
+    """Parse a JSON file; a missing or unparsable file raises ``error`` with one readable line."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise error(f"{path}: no such {what}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise error(f"{path}: not valid JSON ({exc})") from None

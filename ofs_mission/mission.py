@@ -196,14 +196,9 @@ def save_mission(mission: Mission, path: str | Path) -> None:
 
 def load_mission(path: str | Path) -> Mission:
     """Read and validate a mission file; errors are one readable line."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MissionFormatError(f"{path}: no such mission file") from None
-    except json.JSONDecodeError as exc:
-        raise MissionFormatError(f"{path}: not valid JSON ({exc})") from None
-    return Mission.from_dict(data)
+    from ofs_mission.fileio import read_json
+
+    return Mission.from_dict(read_json(Path(path), MissionFormatError, "mission file"))
 
 
 def _waypoints(items: list[dict]) -> tuple[Waypoint, ...]:

@@ -128,14 +128,9 @@ def save_targets(targets: TargetSet, path: str | Path) -> None:
 
 def load_targets(path: str | Path) -> TargetSet:
     """Read and validate a targets file; errors are one readable line."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise TargetsFormatError(f"{path}: no such targets file") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise TargetsFormatError(f"{path}: not valid JSON ({exc})") from None
-    return TargetSet.from_dict(data)
+    from ofs_mission.fileio import read_json
+
+    return TargetSet.from_dict(read_json(Path(path), TargetsFormatError, "targets file"))
 
 
 def _validate(data: Any) -> None:
