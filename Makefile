@@ -7,7 +7,7 @@ DEMO_OUT := demo-out
 
 .PHONY: demo test system-deps bench lint clean
 
-$(STAMP): pyproject.toml setup.py Makefile
+$(STAMP): pyproject.toml Makefile
 	@$(MAKE) --no-print-directory system-deps
 	@[ -x $(PY) ] || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
