@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field, fields
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +28,7 @@ DEFAULT_FILE_NAME = "captures.json"
 
 def iso_from_timestamp(timestamp_s: float) -> str:
     """UNIX seconds → ISO 8601 UTC with milliseconds, e.g. ``2026-12-13T10:41:11.250Z``."""
-    moment = datetime.fromtimestamp(timestamp_s, tz=timezone.utc)
+    moment = datetime.fromtimestamp(timestamp_s, tz=UTC)
     return moment.strftime("%Y-%m-%dT%H:%M:%S.") + f"{moment.microsecond // 1000:03d}Z"
 
 
