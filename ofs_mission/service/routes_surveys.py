@@ -75,7 +75,7 @@ def get_mission(survey_id: str, request: Request) -> dict[str, Any]:
 @router.get("/surveys/{survey_id}/sorties/{sortie}/mission")
 def download_sortie(survey_id: str, sortie: int, request: Request, format: str = "dji-json") -> Response:
     """One sortie in an adapter format: ``dji-json``, ``kmz``, ``plan`` or ``waypoints``."""
-    from ofs_mission.adapters.export import FORMATS, default_filename, export_mission
+    from ofs_mission.adapters.export import FORMATS, default_filename, export_mission, is_bundle
 
     mission = state_of(request).mission(survey_id)
     if format not in FORMATS:
@@ -84,7 +84,8 @@ def download_sortie(survey_id: str, sortie: int, request: Request, format: str =
         raise HTTPException(404, f"sortie {sortie} does not exist (the mission has {len(mission.sorties)})")
     data = export_mission(mission, format, sortie)
     name = default_filename(mission, format, sortie)
-    return Response(data, media_type=MEDIA_TYPES.get(format, "application/octet-stream"),
+    media = "application/zip" if is_bundle(mission, format, sortie) else MEDIA_TYPES.get(format)
+    return Response(data, media_type=media or "application/octet-stream",
                     headers={"Content-Disposition": f'attachment; filename="{_safe(name)}"'})
 
 
