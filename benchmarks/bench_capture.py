@@ -5,6 +5,8 @@ Target (issue 5): ≥ 10 images/s at 640×480 with shadows on 2 cores. Each row 
 write, optional truth maps). ``cast share`` is the part of the wall time that open3d alone would
 need for the primary and (full-size) shadow batches; ``CPU ms/img`` is process + worker CPU time
 per image. The 2-worker row includes spawning two render processes (seconds): only long runs gain.
+Last run (2 cores, quiet): 640×480 shadows 16.5–17.2 img/s, + truth maps 14.5–14.8, no shadows
+19–21; before the BLAS-free ray set-up, parked shadow rays and the writer thread: 10.1, 8.1–8.6, 13.6.
 
     .venv/bin/python benchmarks/bench_capture.py [--images 60] [--quick]
 """
@@ -19,8 +21,6 @@ import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
-
-import numpy as np
 
 
 def _cpu_s() -> float:
@@ -50,9 +50,7 @@ def _cast_only(scene, width: int, shots, mission) -> tuple[float, float]:  # typ
     primary = shadow = 0.0
     for shot in shots:
         pose = _true_pose(scene, shot)
-        rays = np.empty((rc.shape[0], 6), np.float32)
-        rays[:, :3] = pose.position_m
-        rays[:, 3:] = rc @ pose.rotation_cw.T.astype(np.float32)
+        rays = r.primary_rays(rc, pose)  # element-wise: a BLAS matmul's spinning threads would slow the cast
         t0 = time.perf_counter()
         r.cast(rays)
         t1 = time.perf_counter()

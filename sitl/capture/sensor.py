@@ -83,7 +83,7 @@ def develop(radiance: np.ndarray, rng: np.random.Generator, sensor: SensorModel,
         x = motion_blur(x, blur_px)
     h, w = x.shape[:2]
     vignette = _vignette(h, w, sensor.vignetting)
-    luminance = float(np.mean((x.reshape(-1, 3) @ LUMA).reshape(h, w) * vignette))
+    luminance = _metered_luminance(x, vignette)
     ev_error = float(rng.normal(0.0, sensor.exposure_jitter_ev))
     gain = sensor.target_luminance / max(luminance, 1e-6) * 2.0**ev_error
     wb = np.array([1.0 + rng.normal(0.0, sensor.white_balance_jitter), 1.0,
@@ -105,6 +105,15 @@ def develop(radiance: np.ndarray, rng: np.random.Generator, sensor: SensorModel,
     info = {"gain": gain, "ev_error": ev_error, "white_balance_rgb": [float(v) for v in wb],
             "motion_blur_px": blur_len if sensor.motion_blur else 0.0}
     return image, info
+
+
+def _metered_luminance(x: np.ndarray, vignette: np.ndarray) -> float:
+    """Mean vignetted luminance: element-wise, never a BLAS product (its idle threads spin and steal a core)."""
+    lum = x[..., 0] * LUMA[0]
+    lum += x[..., 1] * LUMA[1]
+    lum += x[..., 2] * LUMA[2]
+    lum *= vignette
+    return float(np.mean(lum))
 
 
 def _use_numba(backend: str) -> bool:

@@ -36,7 +36,7 @@ from ofs_mission.sitl.scene.world import Scene
 
 log = logging.getLogger(__name__)
 TRUTH_SCHEMA = "ofs.capture-truth/1"
-MAX_PENDING_WRITES = 4
+MAX_PENDING_WRITES = 3  # frames rendered but not yet written (memory stays bounded)
 FAR_OUTSIDE_M = 500.0  # beyond the modelled margin by this much, a capture cannot be meant for this scene
 DEFAULT_START_S = 1781949600.0  # 2026-06-20T10:00:00Z: fixed, so runs are reproducible
 
@@ -113,24 +113,22 @@ def _render_all(jobs: list[tuple], scene: Scene, camera: PinholeCamera, options:
         _init_worker(*init)
         pending: deque[Future] = deque()
         try:
-            with ThreadPoolExecutor(max_workers=1) as writer:  # file writes overlap the next render
+            # one thread develops, encodes and writes frame k while this one casts frame k + 1
+            with ThreadPoolExecutor(max_workers=1) as writer:
                 _WORKER["writer"] = writer
                 for job in jobs:
-                    result, write = _render_job(job)
-                    pending.append(write)
+                    pending.append(_render_job(job))
                     while len(pending) > MAX_PENDING_WRITES:
-                        pending.popleft().result()
-                    yield result
+                        yield pending.popleft().result()
                 while pending:
-                    pending.popleft().result()
+                    yield pending.popleft().result()
         finally:
             _WORKER.clear()
         return
     import multiprocessing as mp
 
     with mp.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=init) as pool:
-        for result, _ in pool.imap(_render_job, jobs, chunksize=2):
-            yield result
+        yield from pool.imap(_render_job, jobs, chunksize=2)
 
 
 _WORKER: dict[str, Any] = {}
@@ -149,24 +147,29 @@ def _init_worker(mesh: Any, textures: np.ndarray, camera: PinholeCamera, options
                    out_dir=out_dir, rays=camera.unit_rays_camera())
 
 
-def _render_job(job: tuple) -> tuple[tuple[str, float, dict, np.ndarray | None], Future | None]:
-    """Render, develop and write one image (and its truth maps): (sha256, hit fraction, exposure, thumb)."""
+def _render_job(job: tuple) -> Any:
+    """Render one image; develop and write it here, or hand that to the writer thread (then a Future)."""
     i, name, shot, pose, want_thumb = job
     w = _WORKER
     options: CaptureOptions = w["options"]
     frame = w["renderer"].render(w["camera"], pose, options.lighting, w["rays"], truth=options.truth_maps)
-    rng = np.random.default_rng(np.random.SeedSequence([options.seed, i, 0x1A6E]))
     blur = _blur(pose, shot, w["camera"], frame, options.sensor)
+    args = (i, name, frame, blur, want_thumb, options, w["out_dir"])
+    if "writer" in w:
+        return w["writer"].submit(_develop_and_write, *args)
+    return _develop_and_write(*args)
+
+
+def _develop_and_write(i: int, name: str, frame: Frame, blur: tuple[float, float], want_thumb: bool,
+                       options: CaptureOptions, out_dir: Path) -> tuple[str, float, dict, np.ndarray | None]:
+    """Develop, encode and write one image and its truth maps: (sha256, hit fraction, exposure, thumb)."""
+    rng = np.random.default_rng(np.random.SeedSequence([options.seed, i, 0x1A6E]))
     image, exposure = develop(frame.radiance, rng, options.sensor, blur)
     jpeg = _encode_jpeg(image, options.sensor.jpeg_quality)
-    args = (w["out_dir"], name, jpeg, frame, options.truth_maps)
-    write = None
-    if "writer" in w:
-        write = w["writer"].submit(_write_image, *args)
-    else:
-        _write_image(*args)
+    _write_image(out_dir, name, jpeg, frame, options.truth_maps)
     thumb = image[::2, ::2].copy() if want_thumb else None
-    return (hashlib.sha256(jpeg).hexdigest(), float(np.mean(frame.triangle >= 0)), exposure, thumb), write
+    return hashlib.sha256(jpeg).hexdigest(), float(np.count_nonzero(frame.triangle >= 0) / frame.triangle.size), \
+        exposure, thumb
 
 
 def _check_inside(scene: Scene, shots: list[Shot]) -> None:
@@ -252,8 +255,16 @@ def _write_image(out_dir: Path, name: str, jpeg: bytes, frame: Frame, maps: bool
     atomic_write_bytes(out_dir / name, jpeg)
     if maps:
         arrays = {"depth_m": frame.depth_m, "triangle": frame.triangle, "material": frame.material,
-                  "normal": np.round(frame.normal * 127).astype(np.int8), "sunlit": frame.sunlit}
+                  "normal": _normals_int8(frame.normal), "sunlit": frame.sunlit}
         atomic_write_bytes(out_dir / "truth" / f"{Path(name).stem}.npz", npz_bytes(arrays))
+
+
+def _normals_int8(normal: np.ndarray) -> np.ndarray:
+    try:
+        from ofs_mission.sitl.render.kernels import encode_normals
+    except ImportError:
+        return np.round(normal * 127).astype(np.int8)
+    return encode_normals(np.ascontiguousarray(normal, np.float32))
 
 
 def npz_bytes(arrays: dict[str, np.ndarray], level: int = 1) -> bytes:
@@ -261,8 +272,12 @@ def npz_bytes(arrays: dict[str, np.ndarray], level: int = 1) -> bytes:
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=level) as zf:
         for key, arr in arrays.items():
-            with zf.open(f"{key}.npy", "w") as fh:
-                np.lib.format.write_array(fh, np.ascontiguousarray(arr), allow_pickle=False)
+            arr = np.ascontiguousarray(arr)
+            header = io.BytesIO()
+            np.lib.format.write_array_header_1_0(header, np.lib.format.header_data_from_array_1_0(arr))
+            with zf.open(f"{key}.npy", "w") as fh:  # header, then the array's own buffer: no copy
+                fh.write(header.getvalue())
+                fh.write(arr.reshape(-1).view(np.uint8).data)
     return buf.getvalue()
 
 

@@ -82,7 +82,6 @@ class Renderer:
         for m in MATERIALS:
             tile_m[m.id], spec[m.id] = m.texture_m, m.specular
         self._specular = spec
-        self._spec_tri = np.append(spec[mesh.material] > 0, False)  # index −1 (a miss) → False
         # One gather per pixel fetches everything shading needs about its triangle.
         uv = mesh.uvs.astype(np.float32)
         mat = mesh.material.astype(np.int64)
@@ -95,23 +94,50 @@ class Renderer:
                rays_camera: np.ndarray | None = None, truth: bool = True) -> Frame:
         """Render one pinhole view; ``rays_camera`` caches ``camera.unit_rays_camera()`` (float32)."""
         rc = camera.unit_rays_camera() if rays_camera is None else rays_camera
-        rays = np.empty((rc.shape[0], 6), np.float32)
-        rays[:, :3] = np.asarray(pose.position_m, np.float32)
-        np.matmul(rc.astype(np.float32, copy=False), pose.rotation_cw.T.astype(np.float32), out=rays[:, 3:])
+        rc = np.ascontiguousarray(rc, np.float32)
+        rays = self.primary_rays(rc, pose)
         radiance, t, tri, sunlit = self.shade(rays, camera.pixel_angle_rad, lighting)
         h, w = camera.height_px, camera.width_px
-        hit = tri >= 0
         if not truth:
             empty = np.empty((0, 0), np.float32)
             return Frame(radiance=radiance.reshape(h, w, 3), depth_m=empty, triangle=tri.reshape(h, w),
                          material=np.empty((0, 0), np.uint8), normal=empty, sunlit=sunlit.reshape(h, w))
+        depth, normal, material = self._truth_maps(t, tri, rc)
+        return Frame(radiance=radiance.reshape(h, w, 3), depth_m=depth.reshape(h, w), triangle=tri.reshape(h, w),
+                     material=material.reshape(h, w), normal=normal.reshape(h, w, 3), sunlit=sunlit.reshape(h, w))
+
+    def primary_rays(self, rc: np.ndarray, pose: CameraPose) -> np.ndarray:
+        """(N, 6) world rays of float32 camera-frame directions ``rc``; element-wise, never a BLAS matmul
+        (OpenBLAS's idle threads spin after one and steal a core from the ray casting)."""
+        rays = np.empty((rc.shape[0], 6), np.float32)
+        r_cw = np.ascontiguousarray(pose.rotation_cw, np.float32)
+        origin = np.asarray(pose.position_m, np.float32)
+        if self.backend == "numba":
+            from ofs_mission.sitl.render import kernels
+
+            kernels.primary_rays(rc, r_cw, origin, rays)
+            return rays
+        rays[:, :3] = origin
+        for j in range(3):
+            rays[:, 3 + j] = rc[:, 0] * r_cw[j, 0] + rc[:, 1] * r_cw[j, 1] + rc[:, 2] * r_cw[j, 2]
+        return rays
+
+    def _truth_maps(self, t: np.ndarray, tri: np.ndarray, rc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Z-depth (inf on a miss), outward normal (0) and material id (0) of every pixel."""
+        if self.backend == "numba":
+            from ofs_mission.sitl.render import kernels
+
+            depth, normal = np.empty(len(tri), np.float32), np.empty((len(tri), 3), np.float32)
+            material = np.empty(len(tri), np.uint8)
+            kernels.truth_maps(t, tri, rc, self._normals, self._material, depth, normal, material)
+            return depth, normal, material
+        hit = tri >= 0
         depth = np.where(hit, t * rc[:, 2], np.inf).astype(np.float32)
         normal = np.zeros((len(tri), 3), np.float32)
         normal[hit] = self._normals[tri[hit]]
         material = np.zeros(len(tri), np.uint8)
         material[hit] = self._material[tri[hit]]
-        return Frame(radiance=radiance.reshape(h, w, 3), depth_m=depth.reshape(h, w), triangle=tri.reshape(h, w),
-                     material=material.reshape(h, w), normal=normal.reshape(h, w, 3), sunlit=sunlit.reshape(h, w))
+        return depth, normal, material
 
     def cast(self, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """First hits of (N, 6) rays: distance t (inf on miss), triangle id (−1 on miss), barycentric (u, v)."""
@@ -142,31 +168,33 @@ class Renderer:
         t, tri, bary = self.cast(rays)
         n = len(tri)
         normals, shadow = np.empty((n, 3), np.float32), np.empty((n, 6), np.float32)
-        cos_v, cos_s = np.empty(n, np.float32), np.empty(n, np.float32)
+        cos_v, cos_s, spec_mask = np.empty(n, np.float32), np.empty(n, np.float32), np.empty(n, np.bool_)
         sun = lighting.sun_direction.astype(np.float32)
-        kernels.prepare(t, tri, rays, self._attr, sun, normals, cos_v, cos_s, shadow)
-        vis = cos_s > 0
-        if lighting.shadows and vis.any():
-            index = np.flatnonzero(vis)
-            vis[index] = ~self.occluded(kernels.gather_rows(shadow, index))
+        kernels.prepare(t, tri, rays, self._attr, sun, normals, cos_v, cos_s, shadow, spec_mask)
+        # pixels that miss or face away from the sun carry parked rays: one batch, no gather/scatter
+        occluded = self.occluded(shadow) if lighting.shadows else np.zeros(n, np.bool_)
         angle = np.atleast_1d(np.asarray(pixel_angle_rad, np.float32))
         reflection = np.zeros((1, 3), np.float32)
-        spec = np.flatnonzero(self._spec_tri[tri]) if lighting.reflections else np.empty(0, np.int64)
+        spec = np.flatnonzero(spec_mask) if lighting.reflections else np.empty(0, np.int64)
         if spec.size:
-            reflection = np.zeros((n, 3), np.float32)
-            reflection[spec] = self._bounce(shadow[spec, :3], rays[spec, 3:], normals[spec],
-                                            angle[spec] if angle.size > 1 else angle[0], lighting)
-        out = np.empty((n, 3), np.float32)
-        kernels.finish(t, tri, bary, rays, self._attr, normals, cos_v, cos_s, vis, self._flat, self._offsets,
+            reflection = np.empty((n, 3), np.float32)  # only specular pixels are read
+            mirrored = self._mirrored(kernels.mirror_rays(spec, t, rays, normals),
+                                      angle[spec] if angle.size > 1 else angle[0], lighting)
+            kernels.scatter_rows(spec, mirrored, reflection)
+        out, vis = np.empty((n, 3), np.float32), np.empty(n, np.bool_)
+        kernels.finish(t, tri, bary, rays, self._attr, normals, cos_v, cos_s, occluded, self._flat, self._offsets,
                        self._sizes, angle, sun, np.float32(lighting.sun_irradiance),
-                       np.float32(lighting.sky_irradiance), reflection, bool(spec.size), out)
+                       np.float32(lighting.sky_irradiance), reflection, bool(spec.size), out, vis)
         return out, t, tri, vis
 
     def _bounce(self, points: np.ndarray, d: np.ndarray, n: np.ndarray, angle: float | np.ndarray,
                 lighting: Lighting) -> np.ndarray:
         """Radiance seen in the mirror direction from ``points`` (one bounce: no shadows, no further mirrors)."""
         r = d - 2.0 * np.einsum("ij,ij->i", d, n)[:, None] * n
-        rays = np.ascontiguousarray(np.hstack([points, r]), np.float32)
+        return self._mirrored(np.ascontiguousarray(np.hstack([points, r]), np.float32), angle, lighting)
+
+    def _mirrored(self, rays: np.ndarray, angle: float | np.ndarray, lighting: Lighting) -> np.ndarray:
+        """Radiance along (M, 6) mirrored rays (their pixel footprint doubles)."""
         secondary = replace(lighting, shadows=False, reflections=False)
         return self.shade(rays, 2.0 * np.asarray(angle, np.float32), secondary)[0]
 
@@ -195,7 +223,7 @@ class Renderer:
         footprint = th * np.float32(angle) / np.maximum(cos_v, np.float32(0.25))
         albedo = self._albedo(attr, bary[hit], mat, footprint)
         s = lighting.sun_direction.astype(np.float32)
-        cos_s = np.maximum(n @ s, np.float32(0))
+        cos_s = np.maximum(_dot3(n, s), np.float32(0))
         vis = cos_s > 0
         if lighting.shadows and vis.any():
             shadow = np.empty((len(th), 6), np.float32)
@@ -227,7 +255,7 @@ class Renderer:
             reflected = self._bounce(points[spec], ds, ns, a, lighting)
         else:
             reflected = np.where(r[:, 2:3] > 0, sky_radiance(r), np.float32(0.06))
-        glint = lighting.sun_irradiance * 40.0 * np.exp(-((1.0 - np.clip(r @ s, -1, 1)) / 2e-3)) * vis[spec]
+        glint = lighting.sun_irradiance * 40.0 * np.exp(-((1.0 - np.clip(_dot3(r, s), -1, 1)) / 2e-3)) * vis[spec]
         mixed = (1.0 - fresnel[:, None]) * diffuse[spec] + fresnel[:, None] * (reflected * 1.2 + glint[:, None])
         diffuse[spec] = mixed
         return diffuse
@@ -251,6 +279,11 @@ class Renderer:
         ix = np.minimum((tc[:, 0] * size).astype(np.int32), size - 1)
         iy = np.minimum((tc[:, 1] * size).astype(np.int32), size - 1)
         return np.take(self._flat, self._offsets[level] + (mat * size + iy) * size + ix, axis=0)
+
+
+def _dot3(v: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """(N, 3) · (3,) element-wise (a BLAS gemv would leave spinning threads behind)."""
+    return v[:, 0] * s[0] + v[:, 1] * s[1] + v[:, 2] * s[2]
 
 
 def _pick_backend(name: str) -> str:

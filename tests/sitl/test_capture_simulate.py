@@ -136,6 +136,25 @@ def test_capture_truth_poses_reproject_the_scene(world, capture):
     assert tri[0] >= 0 and t[0] == pytest.approx(np.linalg.norm(point_world[:3] - c), rel=1e-4)
 
 
+def test_capture_truth_maps_are_the_renderers_maps_losslessly(world, capture):
+    _, scene, mission = world
+    out, _ = capture
+    from ofs_mission.sitl.render.camera import CameraPose, PinholeCamera
+    from ofs_mission.sitl.render.raycast import Lighting, Renderer
+
+    entry = json.loads((out / "truth" / "poses.json").read_text())["images"][7]
+    pose = CameraPose(position_m=tuple(entry["position_m"]), heading_deg=entry["heading_deg"],
+                      pitch_deg=entry["pitch_deg"])
+    frame = Renderer(scene.mesh, scene.textures).render(PinholeCamera.from_profile(mission.camera, width_px=160),
+                                                        pose, Lighting())
+    with np.load(out / "truth" / entry["maps"]) as z:
+        assert sorted(z.files) == ["depth_m", "material", "normal", "sunlit", "triangle"]
+        assert np.array_equal(z["depth_m"], frame.depth_m) and z["depth_m"].dtype == np.float32
+        assert np.array_equal(z["triangle"], frame.triangle) and np.array_equal(z["material"], frame.material)
+        assert np.array_equal(z["sunlit"], frame.sunlit) and z["sunlit"].dtype == np.bool_
+        assert z["normal"].dtype == np.int8 and np.array_equal(z["normal"], np.round(frame.normal * 127))
+
+
 def test_capture_from_flight_log_matches_legs(world, tmp_path):
     root, scene, mission = world
     planned = shots_from_mission(mission)[::9]
