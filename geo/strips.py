@@ -43,10 +43,6 @@ class Strip:
     end_xy: np.ndarray
     photos_xy: np.ndarray  # (N, 2) drone positions at capture, start to end
 
-    @property
-    def length_m(self) -> float:
-        return float(np.linalg.norm(self.end_xy - self.start_xy))
-
 
 def track_axes(grid_angle_deg: float) -> tuple[np.ndarray, np.ndarray]:
     """Unit along-track (towards the azimuth) and across-track (to its right) vectors."""
@@ -205,7 +201,9 @@ def boustrophedon(lines: list[list[Strip]], start_xy: np.ndarray) -> list[Strip]
     return best
 
 
-def _strip_with_photos(seg: LineString, along: np.ndarray, spacing: float, no_fly) -> Strip:  # type: ignore[no-untyped-def]
+def _strip_with_photos(
+    seg: LineString, along: np.ndarray, spacing: float, no_fly: Polygon | MultiPolygon | None
+) -> Strip:
     coords = np.asarray(seg.coords)[:, :2]
     start, end = coords[0], coords[-1]
     if (end - start) @ along < 0:

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from ofs_mission.errors import MissionFormatError
+from ofs_mission.fileio import atomic_write_text, read_json
 from ofs_mission.geo.camera import Camera
 from ofs_mission.geo.frame import LocalFrame
 from ofs_mission.settings import PlanSettings
@@ -189,15 +190,11 @@ class Mission:
 
 def save_mission(mission: Mission, path: str | Path) -> None:
     """Write the mission JSON atomically (temp file + rename)."""
-    from ofs_mission.fileio import atomic_write_text
-
     atomic_write_text(Path(path), json.dumps(mission.to_dict(), indent=1) + "\n")
 
 
 def load_mission(path: str | Path) -> Mission:
     """Read and validate a mission file; errors are one readable line."""
-    from ofs_mission.fileio import read_json
-
     return Mission.from_dict(read_json(Path(path), MissionFormatError, "mission file"))
 
 

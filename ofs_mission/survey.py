@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
+from shapely.geometry import Polygon
+from shapely.geometry.base import BaseGeometry
 
 from ofs_mission.errors import PlanningError
 from ofs_mission.flight_time import FlightModel
@@ -56,7 +58,7 @@ def capture_mode_for(camera: Camera, settings: PlanSettings) -> str:
 
 def plan_direction(
     area: SurveyArea, camera: Camera, settings: PlanSettings, direction: str, grid_angle_deg: float,
-    no_fly, start_xy: np.ndarray, interval_mode: bool,  # type: ignore[no-untyped-def]
+    no_fly: BaseGeometry | None, start_xy: np.ndarray, interval_mode: bool,
 ) -> DirectionPlan:
     """Footprint → spacings → speed → strips in boustrophedon order starting near ``start_xy``."""
     look = direction_azimuth(direction)
@@ -96,7 +98,8 @@ def plan_survey(
     home = home or _default_home(area)
     home_xy = np.array(area.frame.to_local(home.lon_deg, home.lat_deg))
     grid = settings.grid_angle_deg if settings.grid_angle_deg is not None else auto_grid_angle(area.polygon_local)
-    no_fly = _no_fly(area, settings.keepout_m)
+    zones = _no_fly_zones(area, settings.keepout_m)
+    no_fly = shapely.union_all(zones) if zones else None
     interval_mode = capture_mode_for(camera, settings) == "interval"
     plans, pos = [], home_xy
     for direction in settings.directions:
@@ -105,7 +108,7 @@ def plan_survey(
             pos = plan.legs[-1].end_xy
         plans.append(plan)
     model = FlightModel.from_camera(camera, settings.transit_speed_m_s)
-    router = NoFlyRouter([shapely.buffer(h, settings.keepout_m) for h in area.holes_local])
+    router = NoFlyRouter(zones)
     usable = 1.0 - settings.reserve
     all_legs = [leg for p in plans for leg in p.legs]
     sorties = pack_sorties(all_legs, home_xy, settings.altitude_m, model, router, camera.flight_time_s * usable,
@@ -122,11 +125,9 @@ def _default_home(area: SurveyArea) -> Home:
     return Home(lat_deg=round(float(lat), 9), lon_deg=round(float(lon), 9))
 
 
-def _no_fly(area: SurveyArea, keepout_m: float):  # type: ignore[no-untyped-def]
-    holes = area.holes_local
-    if not holes:
-        return None
-    return shapely.union_all([shapely.buffer(h, keepout_m) if keepout_m else h for h in holes])
+def _no_fly_zones(area: SurveyArea, keepout_m: float) -> list[Polygon]:
+    """The area's holes grown by the keep-out buffer: strips are cut out of them and transits go around."""
+    return [shapely.buffer(h, keepout_m) if keepout_m else h for h in area.holes_local]
 
 
 def _track_heading(a: np.ndarray, b: np.ndarray, fallback: float) -> float:

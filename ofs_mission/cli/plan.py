@@ -4,14 +4,18 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from ofs_mission.cli.options import camera_option, json_option, output_dir_option
 from ofs_mission.errors import PlanningError
 
+if TYPE_CHECKING:
+    from ofs_mission.mission import Home
 
-def parse_home(text: str | None):  # type: ignore[no-untyped-def]
+
+def parse_home(text: str | None) -> Home | None:
     """``LAT,LON[,ALT_AMSL]`` → Home."""
     from ofs_mission.mission import Home
 

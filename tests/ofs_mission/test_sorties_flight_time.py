@@ -40,13 +40,24 @@ def test_each_sortie_fits_the_battery_and_resumes_where_the_last_stopped(survey_
 
 
 def test_sortie_time_adds_up_from_its_parts(block_geojson):
+    """Climb + transits + legs (from rest to rest) + yaw turns + return + descent, recomputed by hand."""
     cam = load_camera("generic")
-    m = plan_survey(load_area(block_geojson), cam, PlanSettings(directions=("nadir",), grid_angle_deg=0.0))
-    legs = m.sortie_legs(0)
-    cruise = sum(MODEL.__class__.from_camera(cam).segment_time_s(leg.length_m, leg.speed_m_s) for leg in legs)
-    sortie = m.sorties[0]
-    assert sortie.flight_time_s > cruise + 80 / cam.climb_rate_m_s + 80 / cam.descent_rate_m_s
-    assert sortie.flight_time_s < 1.6 * (cruise + 80 / cam.climb_rate_m_s + 80 / cam.descent_rate_m_s)
+    area = load_area(block_geojson)
+    m = plan_survey(area, cam, PlanSettings(directions=("nadir",), grid_angle_deg=0.0))
+    assert len(m.sorties) == 1 and all(not p for p in m.sorties[0].approach_paths)
+    fm = FlightModel.from_camera(cam)
+    xy = lambda w: np.array(area.frame.to_local(w.lon_deg, w.lat_deg))  # noqa: E731
+    pos, heading = xy(m.home), None
+    expected = fm.climb_time_s(80.0)
+    for leg in m.sortie_legs(0):
+        entry, exit_ = xy(leg.waypoints[0]), xy(leg.waypoints[-1])
+        expected += fm.segment_time_s(float(np.linalg.norm(entry - pos)), fm.transit_speed_m_s)
+        expected += fm.turn_time_s(heading, leg.waypoints[0].heading_deg) if heading is not None else 0.0
+        expected += fm.segment_time_s(float(np.linalg.norm(exit_ - entry)), leg.speed_m_s)
+        pos, heading = exit_, leg.waypoints[0].heading_deg
+    expected += fm.segment_time_s(float(np.linalg.norm(xy(m.home) - pos)), fm.transit_speed_m_s)
+    expected += fm.descent_time_s(80.0)
+    assert m.sorties[0].flight_time_s == pytest.approx(expected, abs=0.01)
 
 
 def test_a_strip_longer_than_a_battery_is_split_without_losing_photos(block_geojson):
