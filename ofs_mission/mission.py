@@ -131,12 +131,9 @@ class Mission:
 
     def sortie_legs(self, sortie_index: int) -> list[Leg]:
         """The legs of sortie ``sortie_index`` (0-based) in flight order."""
-        try:
-            sortie = self.sorties[sortie_index]
-        except IndexError:
-            raise MissionFormatError(
-                f"sortie {sortie_index} does not exist (the mission has {len(self.sorties)})"
-            ) from None
+        if not 0 <= sortie_index < len(self.sorties):  # a Python index would accept -1
+            raise MissionFormatError(f"sortie {sortie_index} does not exist (the mission has {len(self.sorties)})")
+        sortie = self.sorties[sortie_index]
         return [self.legs[i] for i in sortie.leg_indices]
 
     def to_dict(self) -> dict[str, Any]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ofs_mission.mission import Mission
-from ofs_mission.plotting import finish_map_png, plot_home
+from ofs_mission.plotting import finish_map_png, plot_area, plot_home
 
 DIRECTION_COLOURS = {"nadir": "#1f77b4", "N": "#d62728", "E": "#2ca02c", "S": "#ff7f0e", "W": "#9467bd"}
 
@@ -16,17 +16,10 @@ def render_mission_png(mission: Mission, title: str | None = None) -> bytes:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import shapely
-    from shapely.geometry import shape
 
     frame = mission.frame
     fig, ax = plt.subplots(figsize=(9, 9), dpi=110)
-    area = shapely.transform(shape(mission.area), frame.to_local_array)
-    for poly in getattr(area, "geoms", [area]):
-        ax.fill(*poly.exterior.xy, color="#e8e8e8", zorder=0)
-        ax.plot(*poly.exterior.xy, color="black", lw=1.5, zorder=1)
-        for hole in poly.interiors:
-            ax.fill(*hole.xy, color="white", hatch="//", edgecolor="#999", zorder=1)
+    plot_area(ax, mission)
     seen: set[str] = set()
     for leg in mission.legs:
         xy = frame.to_local_array(np.array([[w.lon_deg, w.lat_deg] for w in leg.waypoints]))

@@ -8,6 +8,19 @@ from typing import Any
 from ofs_mission.mission import Mission
 
 
+def plot_area(ax: Any, mission: Mission) -> None:
+    """The survey area filled grey with a black outline; no-fly holes hatched."""
+    import shapely
+    from shapely.geometry import shape
+
+    area = shapely.transform(shape(mission.area), mission.frame.to_local_array)
+    for poly in getattr(area, "geoms", [area]):
+        ax.fill(*poly.exterior.xy, color="#e8e8e8", zorder=0)
+        ax.plot(*poly.exterior.xy, color="black", lw=1.5, zorder=1)
+        for hole in poly.interiors:
+            ax.fill(*hole.xy, color="white", hatch="//", edgecolor="#999", zorder=1)
+
+
 def plot_home(ax: Any, mission: Mission) -> None:
     """The take-off point as a gold star."""
     hx, hy = mission.frame.to_local(mission.home.lon_deg, mission.home.lat_deg)

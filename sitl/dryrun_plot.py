@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from ofs_mission.mission import Mission
-from ofs_mission.plotting import finish_map_png, plot_home
-from ofs_mission.sitl.dryrun_overlap import planned_path_local
+from ofs_mission.plotting import finish_map_png, plot_area, plot_home
+from ofs_mission.sitl.dryrun_overlap import flown_xyz_m, planned_path_local
 from ofs_mission.sitl.dryrun_report import DryRunReport
 from ofs_mission.sitl.flightlog import SortieFlight
 
@@ -21,14 +21,14 @@ def render_dryrun_png(mission: Mission, flights: list[SortieFlight], report: Dry
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(9, 9), dpi=110)
-    _area(ax, mission)
+    plot_area(ax, mission)
     for k, flight in enumerate(flights):
         colour = SORTIE_COLOURS[k % len(SORTIE_COLOURS)]
         plan = planned_path_local(mission, flight.sortie_index)
         ax.plot(plan[:, 0], plan[:, 1], color="black", lw=0.7, ls="--", alpha=0.8, zorder=4,
                 label="planned path" if k == 0 else None)
         if flight.rows:
-            xy = mission.frame.to_local_array(np.array([[r.lon_deg, r.lat_deg] for r in flight.rows]))
+            xy = flown_xyz_m(mission, flight)
             ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.2, alpha=0.85, zorder=3,
                     label=f"flown, sortie {flight.sortie_index}")
         taken = np.array([[s.x_m, s.y_m] for s in flight.taken]).reshape(-1, 2)
@@ -42,15 +42,3 @@ def render_dryrun_png(mission: Mission, flights: list[SortieFlight], report: Dry
     missed_n = sum(s.photos_missed for s in report.sorties)
     verdict = "OK" if report.ok else f"{len(report.problems)} problem(s)"
     return finish_map_png(fig, ax, f"dry run ({report.engine}): {taken_n} photos, {missed_n} missed · {verdict}")
-
-
-def _area(ax, mission: Mission) -> None:  # type: ignore[no-untyped-def]
-    import shapely
-    from shapely.geometry import shape
-
-    area = shapely.transform(shape(mission.area), mission.frame.to_local_array)
-    for poly in getattr(area, "geoms", [area]):
-        ax.fill(*poly.exterior.xy, color="#e8e8e8", zorder=0)
-        ax.plot(*poly.exterior.xy, color="black", lw=1.5, zorder=1)
-        for hole in poly.interiors:
-            ax.fill(*hole.xy, color="white", hatch="//", edgecolor="#999", zorder=1)

@@ -55,3 +55,5 @@ def test_bad_mission_files(tmp_path, content, message):
 def test_sortie_lookup_error(survey_mission):
     with pytest.raises(MissionFormatError, match="sortie 9 does not exist"):
         survey_mission.sortie_legs(9)
+    with pytest.raises(MissionFormatError, match="sortie -1 does not exist"):
+        survey_mission.sortie_legs(-1)
