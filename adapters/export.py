@@ -18,7 +18,7 @@ from ofs_mission.mission import Mission
 
 FORMATS = ("dji-json", "kmz", "plan", "waypoints")
 EXTENSIONS = {"dji-json": "dji.json", "kmz": "kmz", "plan": "plan", "waypoints": "waypoints"}
-ZIP_DATE = (2020, 1, 1, 0, 0, 0)
+ZIP_DATE = (2020, 1, 1, 0, 0, 0)  # fixed, so the same mission gives the same bytes
 
 
 def _check(fmt: str) -> None:
@@ -40,12 +40,12 @@ def _files(mission: Mission, fmt: str, sortie: int | None, firmware: str) -> lis
     out: list[tuple[str, bytes]] = []
     for s in sortie_indices(mission, sortie):
         if fmt == "kmz":
-            from ofs_mission.adapters.dji.wpml import kmz_bytes, part_count
+            from ofs_mission.adapters.dji.wpml import sortie_kmzs
 
-            parts = part_count(mission, s)
-            for p in range(parts):
-                suffix = f"-part{p + 1}of{parts}" if parts > 1 else ""
-                out.append((f"{stem}-sortie{s + 1}{suffix}.kmz", kmz_bytes(mission, s, p)))
+            kmzs = sortie_kmzs(mission, s)
+            for p, data in enumerate(kmzs):
+                suffix = f"-part{p + 1}of{len(kmzs)}" if len(kmzs) > 1 else ""
+                out.append((f"{stem}-sortie{s + 1}{suffix}.kmz", data))
         else:
             from ofs_mission.adapters.mavlink import qgc
 
@@ -61,8 +61,11 @@ def export_mission(mission: Mission, fmt: str, sortie: int | None = None, *, fir
     """
     _check(fmt)
     files = _files(mission, fmt, sortie, firmware)
-    if len(files) == 1:
-        return files[0][1]
+    return files[0][1] if len(files) == 1 else zip_bytes(files)
+
+
+def zip_bytes(files: list[tuple[str, bytes]]) -> bytes:
+    """A deflated ZIP of ``(name, bytes)`` with fixed timestamps, so the same input gives the same bytes."""
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
         for name, data in files:

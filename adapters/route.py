@@ -23,11 +23,6 @@ class RoutePoint:
     role: str  # "approach" | "entry" | "exit" | "return"
     leg: Leg | None = None
 
-    @property
-    def capturing_after(self) -> bool:
-        """True when photos are taken on the segment that starts at this point."""
-        return self.role == "entry"
-
 
 def transit_speed_m_s(mission: Mission) -> float:
     """Speed between legs: the settings' transit speed capped by the airframe (as the planner assumes)."""
@@ -37,9 +32,7 @@ def transit_speed_m_s(mission: Mission) -> float:
 
 def sortie_route(mission: Mission, sortie: int) -> list[RoutePoint]:
     """The ordered points of sortie ``sortie`` (0-based), without take-off and landing."""
-    if sortie < 0:
-        raise MissionFormatError(f"sortie numbers start at 0, got {sortie}")
-    legs = mission.sortie_legs(sortie)
+    legs = _sortie_legs(mission, sortie)
     s = mission.sorties[sortie]
     points: list[RoutePoint] = []
     for k, leg in enumerate(legs):
@@ -55,7 +48,12 @@ def sortie_indices(mission: Mission, sortie: int | None) -> list[int]:
     """``[sortie]`` (checked) or every sortie of the mission when ``sortie`` is None."""
     if sortie is None:
         return list(range(len(mission.sorties)))
+    _sortie_legs(mission, sortie)
+    return [sortie]
+
+
+def _sortie_legs(mission: Mission, sortie: int) -> list[Leg]:
+    """``mission.sortie_legs`` that also refuses a negative number (a list index would take it)."""
     if sortie < 0:
         raise MissionFormatError(f"sortie numbers start at 0, got {sortie}")
-    mission.sortie_legs(sortie)  # raises MissionFormatError for a sortie that does not exist
-    return [sortie]
+    return mission.sortie_legs(sortie)  # raises MissionFormatError for a sortie that does not exist

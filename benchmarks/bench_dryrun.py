@@ -23,7 +23,7 @@ from ofs_mission.survey import plan_survey
 
 def main() -> None:
     table = Table(title="ofs sitl --engine kinematic: 5 directions, Mini 4 Pro, 80 m")
-    for col in ("area km²", "sorties", "photos", "flown h", "fly s", "report s", "files s", "sim s / wall s"):
+    for col in ("area km²", "sorties", "photos", "flown h", "fly s", "report s", "dry_run s", "sim s / wall s"):
         table.add_column(col, justify="right")
     for km2 in (0.1, 1.0):
         mission = plan_survey(load_area(square_area(km2)), load_camera("mini4pro"), PlanSettings(altitude_m=80.0))

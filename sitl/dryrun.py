@@ -40,7 +40,7 @@ def fly_sortie(mission: Mission, sortie_index: int, engine: str = "kinematic", p
 
         options = Px4Options(build_dir=find_px4_build(px4_dir), speed_factor=speed_factor)
         return fly_px4(mission, sortie_index, options, work_dir or Path.cwd(), progress)
-    raise SitlError(f"unknown dry-run engine {engine!r} (choose {', '.join(ENGINES)})")
+    raise _unknown_engine(engine)
 
 
 def chain_flights(flights: list[SortieFlight]) -> list[SortieFlight]:
@@ -51,8 +51,7 @@ def chain_flights(flights: list[SortieFlight]) -> list[SortieFlight]:
         shift = offset - start
         rows = [replace(r, time_s=r.time_s + shift) for r in f.rows]
         shots = [replace(s, time_s=s.time_s + shift) for s in f.shots]
-        out.append(SortieFlight(sortie_index=f.sortie_index, engine=f.engine, rows=rows, shots=shots,
-                                completed=f.completed, notes=list(f.notes)))
+        out.append(replace(f, rows=rows, shots=shots, notes=list(f.notes)))
         offset = rows[-1].time_s if rows else offset
     return out
 
@@ -64,8 +63,8 @@ def dry_run(mission: Mission, sortie_indices: list[int], out_dir: str | Path, en
     from ofs_mission.fileio import atomic_write_bytes
     from ofs_mission.sitl.dryrun_plot import render_dryrun_png
 
-    if engine not in ENGINES:
-        raise SitlError(f"unknown dry-run engine {engine!r} (choose {', '.join(ENGINES)})")
+    if engine not in ENGINES:  # before flying anything
+        raise _unknown_engine(engine)
     out = Path(out_dir)
     say = progress or (lambda _msg: None)
     flights = []
@@ -80,3 +79,7 @@ def dry_run(mission: Mission, sortie_indices: list[int], out_dir: str | Path, en
     save_report(report, paths["report"])
     atomic_write_bytes(paths["picture"], render_dryrun_png(mission, flights, report))
     return DryRunResult(report=report, flights=flights, paths=paths)
+
+
+def _unknown_engine(engine: str) -> SitlError:
+    return SitlError(f"unknown dry-run engine {engine!r} (choose {', '.join(ENGINES)})")

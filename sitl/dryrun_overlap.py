@@ -184,11 +184,18 @@ def planned_path_local(mission: Mission, sortie_index: int) -> np.ndarray:
     return np.array(points, dtype=float)
 
 
-def max_path_deviation_m(mission: Mission, flight: SortieFlight) -> float:
-    """Largest horizontal distance of any flown sample from the planned sortie path."""
+def flown_xyz_m(mission: Mission, flight: SortieFlight) -> np.ndarray:
+    """(N, 3) local x, y and height above home of every flight-log row."""
     if not flight.rows:
-        return 0.0
-    path = planned_path_local(mission, flight.sortie_index)
-    line = shapely.LineString(path) if len(path) >= 2 else shapely.Point(path[0])
+        return np.zeros((0, 3))
     xy = mission.frame.to_local_array(np.array([[r.lon_deg, r.lat_deg] for r in flight.rows]))
-    return round(float(np.max(shapely.distance(shapely.points(xy), line))), 4)
+    return np.column_stack([xy, [r.alt_m for r in flight.rows]])
+
+
+def max_path_deviation_m(mission: Mission, sortie_index: int, flown_xyz: np.ndarray) -> float:
+    """Largest horizontal distance of any flown sample (``flown_xyz_m``) from the planned sortie path."""
+    if not len(flown_xyz):
+        return 0.0
+    path = planned_path_local(mission, sortie_index)
+    line = shapely.LineString(path) if len(path) >= 2 else shapely.Point(path[0])
+    return round(float(np.max(shapely.distance(shapely.points(flown_xyz[:, :2]), line))), 4)

@@ -1,7 +1,7 @@
 """``dryrun.json`` (``ofs.dryrun/1``): planned vs flown, the same for every engine.
 
 Per sortie: photos planned/taken/missed, capture-position error, flight time planned vs flown, battery
-used vs usable, largest deviation from the planned path. Per direction: requested vs realised front and
+planned vs used vs usable, largest deviation from the planned path. Per direction: requested vs realised front and
 side overlap. Then the missed photos with their reasons, and the problems the operator must fix
 before flying (any problem makes ``ofs sitl`` exit with code 3). Round trip: ``from_dict(to_dict(r)) == r``.
 """
@@ -21,6 +21,7 @@ from ofs_mission.power import PowerModel
 from ofs_mission.sitl.dryrun_overlap import (
     DirectionOverlap,
     direction_overlaps,
+    flown_xyz_m,
     max_path_deviation_m,
     position_errors_m,
 )
@@ -28,7 +29,7 @@ from ofs_mission.sitl.flightlog import SortieFlight
 
 SCHEMA = "ofs.dryrun/1"
 OVERLAP_TOLERANCE = 0.02  # realised overlap may fall this far (absolute) below the request
-FLIGHT_TIME_WARN_FRACTION = 0.10  # flown vs planned flight time beyond this is worth a warning
+WARN_FRACTION = 0.10  # flown vs planned flight time or battery energy beyond this is worth a warning
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -45,6 +46,7 @@ class SortieResult:
     position_error_max_m: float | None
     flight_time_planned_s: float
     flight_time_flown_s: float
+    battery_planned_wh: float = 0.0  # the planner's estimate (same PowerModel); 0 when the mission has none
     battery_used_wh: float
     battery_usable_wh: float  # battery_wh × (1 − reserve)
     battery_wh: float
@@ -145,36 +147,39 @@ def build_report(mission: Mission, flights: list[SortieFlight], engine: str) -> 
     directions = tuple(direction_overlaps(mission, flights))
     missed = tuple(_missed(mission, f) for f in flights)
     problems = _sortie_problems(mission, sorties, flights) + _overlap_problems(directions)
-    warnings = tuple(
-        f"sortie {s.index}: flew {s.flight_time_flown_s:.0f} s, planned {s.flight_time_planned_s:.0f} s"
-        for s in sorties
-        if s.completed and abs(s.flight_time_flown_s / max(s.flight_time_planned_s, 1e-9) - 1.0)
-        > FLIGHT_TIME_WARN_FRACTION
-    )
     return DryRunReport(
         mission=mission.name, engine=engine,
         power_model={"hover_power_w": round(power.hover_power_w, 6), "speed_fraction": power.speed_fraction,
                      "climb_fraction": power.climb_fraction, "max_speed_m_s": power.max_speed_m_s},
         sorties=sorties, directions=directions, missed=tuple(m for group in missed for m in group),
-        problems=tuple(problems), warnings=warnings,
+        problems=tuple(problems), warnings=tuple(w for s in sorties for w in _plan_warnings(s)),
     )
+
+
+def _plan_warnings(s: SortieResult) -> list[str]:
+    """Flight time or battery energy of a completed sortie more than ``WARN_FRACTION`` off the plan."""
+    out = []
+    for flown, planned, unit, digits in ((s.flight_time_flown_s, s.flight_time_planned_s, "s", 0),
+                                         (s.battery_used_wh, s.battery_planned_wh, "Wh", 2)):
+        if s.completed and planned > 0 and abs(flown / planned - 1.0) > WARN_FRACTION:
+            out.append(f"sortie {s.index}: flew {flown:.{digits}f} {unit}, planned {planned:.{digits}f} {unit}")
+    return out
 
 
 def _sortie_result(mission: Mission, flight: SortieFlight, power: PowerModel) -> SortieResult:
     sortie, cam = mission.sorties[flight.sortie_index], mission.camera
     median, worst, uncovered = position_errors_m(mission, flight)
-    rows = flight.rows
-    xy = mission.frame.to_local_array(np.array([[r.lon_deg, r.lat_deg] for r in rows])) if rows else np.zeros((0, 2))
-    xyz = np.column_stack([xy, [r.alt_m for r in rows]]) if rows else np.zeros((0, 3))
+    rows, xyz = flight.rows, flown_xyz_m(mission, flight)
     return SortieResult(
         index=flight.sortie_index, completed=flight.completed,
         photos_planned=sum(mission.legs[i].photo_count for i in sortie.leg_indices),
         photos_taken=len(flight.taken), photos_missed=len(flight.missed), planned_photos_uncovered=uncovered,
         position_error_median_m=median, position_error_max_m=worst,
         flight_time_planned_s=sortie.flight_time_s, flight_time_flown_s=round(flight.duration_s, 3),
+        battery_planned_wh=sortie.energy_wh,
         battery_used_wh=round(power.energy_wh(np.array([r.time_s for r in rows]), xyz), 4),
         battery_usable_wh=round(cam.battery_wh * (1.0 - mission.settings.reserve), 4), battery_wh=cam.battery_wh,
-        max_path_deviation_m=max_path_deviation_m(mission, flight),
+        max_path_deviation_m=max_path_deviation_m(mission, flight.sortie_index, xyz),
         log_start_s=rows[0].time_s if rows else 0.0, log_end_s=rows[-1].time_s if rows else 0.0,
     )
 

@@ -4,12 +4,13 @@ The sortie is flown as the mission file describes it: take off at home and climb
 fly its approach detour and go to its entry at transit speed, yaw and set the gimbal in place, fly the
 leg at its speed while triggering photos by distance or interval; then the return detour, home and
 descent. Every straight segment starts and ends at rest with a trapezoidal speed profile (acceleration
-``camera.max_accel_m_s2``), as a multirotor flying a survey stops at each waypoint. The camera serves
-a trigger only ``camera.min_capture_interval_s`` after its last photo; an earlier one is a missed photo.
+``camera.max_accel_m_s2``), as a multirotor flying a survey stops at each waypoint; the limits come
+from the planner's ``FlightModel``, so both time the same ramps. The camera serves a trigger only
+``camera.min_capture_interval_s`` after its last photo; an earlier one is a missed photo.
 
-Where this differs from the planner's flight-time model (``ofs_mission/flight_time.py``): climb and
-descent also accelerate (``v_z / a`` more each), and the gimbal moves while the drone yaws instead of
-after it. The drone is assumed to take off already facing its first leg.
+Where this differs from the planner's flight-time model (``ofs_mission/flight_time.py``): the gimbal
+moves while the drone yaws (the longer of the two) instead of after it. The drone is assumed to take
+off already facing its first leg.
 """
 
 from __future__ import annotations
@@ -19,7 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ofs_mission.errors import SitlError
 from ofs_mission.flight_time import GIMBAL_SETTLE_S, FlightModel
+from ofs_mission.geo.frame import LocalFrame
 from ofs_mission.mission import Leg, Mission, Waypoint
 from ofs_mission.sitl.flightlog import MISSED_PHOTO, PHOTO, LogRow, Shot, SortieFlight, apply_capture_interval
 
@@ -88,9 +91,9 @@ class Move:
 class _Flight:
     """The simulator state and what it recorded so far."""
 
-    def __init__(self, mission: Mission, start_xy: np.ndarray, heading: float, pitch: float) -> None:
-        cam = mission.camera
-        self.mission, self.accel, self.yaw_rate = mission, cam.max_accel_m_s2, cam.max_yaw_rate_deg_s
+    def __init__(self, mission: Mission, model: FlightModel, start_xy: np.ndarray, heading: float,
+                 pitch: float) -> None:
+        self.mission, self.model = mission, model
         self.t, self.pos = 0.0, np.array([start_xy[0], start_xy[1], 0.0])
         self.heading, self.pitch = heading, pitch
         self.samples: list[tuple[np.ndarray, np.ndarray, float | np.ndarray, float | np.ndarray]] = []
@@ -101,9 +104,9 @@ class _Flight:
         """Log an event row at the current time and pose."""
         self.events.append((self.t, self.pos.copy(), self.heading, self.pitch, kind))
 
-    def move(self, target: np.ndarray, speed: float, accel: float | None = None) -> Move:
+    def move(self, target: np.ndarray, speed: float) -> Move:
         """Fly straight to ``target`` at up to ``speed``, from rest to rest."""
-        m = Move(self.t, self.pos.copy(), np.asarray(target, dtype=float), speed, accel or self.accel)
+        m = Move(self.t, self.pos.copy(), np.asarray(target, dtype=float), speed, self.model.accel_m_s2)
         times = _grid(m.t0, m.t0 + m.duration)
         if len(times):
             self.samples.append((times, m.position_at(times - m.t0), self.heading, self.pitch))
@@ -113,7 +116,7 @@ class _Flight:
     def turn(self, heading: float, pitch: float) -> None:
         """Yaw in place at the yaw-rate limit while the gimbal moves to ``pitch``."""
         delta = (heading - self.heading + 180.0) % 360.0 - 180.0
-        duration = max(abs(delta) / self.yaw_rate, GIMBAL_SETTLE_S if pitch != self.pitch else 0.0)
+        duration = max(self.model.turn_time_s(self.heading, heading), GIMBAL_SETTLE_S if pitch != self.pitch else 0.0)
         if duration > 0:
             times = _grid(self.t, self.t + duration)
             frac = (times - self.t) / duration
@@ -122,10 +125,10 @@ class _Flight:
         self.t += duration
         self.heading, self.pitch = heading % 360.0, pitch
 
-    def fly_leg(self, leg: Leg, frame) -> None:  # type: ignore[no-untyped-def]
+    def fly_leg(self, leg: Leg) -> None:
         """The capture leg: entry → exit at the leg speed, triggering as its capture action says."""
         self.event("leg_start")
-        m = self.move(_local(frame, leg.waypoints[-1]), leg.speed_m_s)
+        m = self.move(_local(self.mission.frame, leg.waypoints[-1]), leg.speed_m_s)
         if leg.capture.mode == "distance":
             n = int(math.floor((m.length + DISTANCE_TOLERANCE_M) / leg.capture.distance_m)) + 1
             times = m.time_at(np.arange(n) * leg.capture.distance_m)
@@ -142,25 +145,28 @@ def fly_kinematic(mission: Mission, sortie_index: int) -> SortieFlight:
     """Fly sortie ``sortie_index`` (0-based) of ``mission`` with the kinematic model."""
     legs = mission.sortie_legs(sortie_index)  # raises a readable error for a sortie that does not exist
     sortie = mission.sorties[sortie_index]
-    frame, cam = mission.frame, mission.camera
-    transit = FlightModel.from_camera(cam, mission.settings.transit_speed_m_s).transit_speed_m_s
+    frame = mission.frame
+    model = FlightModel.from_camera(mission.camera, mission.settings.transit_speed_m_s)
+    transit = model.transit_speed_m_s
     home = np.array(frame.to_local(mission.home.lon_deg, mission.home.lat_deg), dtype=float)
-    alt = legs[0].waypoints[0].alt_rel_m if legs else mission.settings.altitude_m
-    f = _Flight(mission, home, legs[0].waypoints[0].heading_deg, legs[0].gimbal_pitch_deg)
+    if not legs:
+        raise SitlError(f"sortie {sortie_index} has no legs to fly")
+    alt = legs[0].waypoints[0].alt_rel_m
+    f = _Flight(mission, model, home, legs[0].waypoints[0].heading_deg, legs[0].gimbal_pitch_deg)
     f.event("takeoff")
-    f.move(np.array([home[0], home[1], alt]), cam.climb_rate_m_s)
+    f.move(np.array([home[0], home[1], alt]), model.climb_rate_m_s)
     for leg, approach in zip(legs, sortie.approach_paths, strict=True):
         for w in approach:
             f.move(_local(frame, w), min(w.speed_m_s, transit))
             f.event("waypoint")
         f.move(_local(frame, leg.waypoints[0]), transit)
         f.turn(leg.waypoints[0].heading_deg, leg.gimbal_pitch_deg)
-        f.fly_leg(leg, frame)
+        f.fly_leg(leg)
     for w in sortie.return_path:
         f.move(_local(frame, w), min(w.speed_m_s, transit))
         f.event("waypoint")
     f.move(np.array([home[0], home[1], f.pos[2]]), transit)
-    f.move(np.array([home[0], home[1], 0.0]), cam.descent_rate_m_s)
+    f.move(np.array([home[0], home[1], 0.0]), model.descent_rate_m_s)
     f.event("land")
     return _to_flight(f, sortie_index)
 
@@ -195,6 +201,7 @@ def _grid(t0: float, t1: float) -> np.ndarray:
     return np.arange(first, t1 - 1e-9, LOG_STEP_S)
 
 
-def _local(frame, w: Waypoint) -> np.ndarray:  # type: ignore[no-untyped-def]
+def _local(frame: LocalFrame, w: Waypoint) -> np.ndarray:
+    """A waypoint as a local (x, y, alt) point."""
     x, y = frame.to_local(w.lon_deg, w.lat_deg)
     return np.array([float(x), float(y), w.alt_rel_m])

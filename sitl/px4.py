@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from ofs_mission.errors import SitlError
+from ofs_mission.flight_time import FlightModel
 from ofs_mission.mission import Mission
 from ofs_mission.sitl.flightlog import SortieFlight
 from ofs_mission.sitl.px4_telemetry import RECORDED_TYPES, Telemetry, telemetry_to_flight
@@ -71,13 +72,13 @@ def find_px4_build(path: str | Path | None = None, env: Mapping[str, str] = os.e
 def px4_parameters(mission: Mission) -> dict[str, str]:
     """Boot parameters for a survey: camera trigger, gimbal from MAVLink, altitudes and the drone's limits."""
     cam, alt = mission.camera, mission.settings.altitude_m
-    transit = min(mission.settings.transit_speed_m_s or cam.max_speed_m_s, cam.max_speed_m_s)
+    transit = FlightModel.from_camera(cam, mission.settings.transit_speed_m_s).transit_speed_m_s
     params = {
         "TRIG_MODE": 4,  # distance-based camera trigger, driven by DO_SET_CAM_TRIGG_DIST in the mission
         "TRIG_INTERFACE": 3,  # MAVLink: CAMERA_TRIGGER messages
         "MNT_MODE_IN": 4, "MNT_MODE_OUT": 2,  # gimbal manager fed by MAVLink, emulated gimbal device
         "MIS_TAKEOFF_ALT": alt, "RTL_RETURN_ALT": alt, "RTL_DESCEND_ALT": alt, "RTL_LAND_DELAY": 0,
-        "MPC_XY_VEL_MAX": max(cam.max_speed_m_s, transit), "MPC_XY_CRUISE": transit,
+        "MPC_XY_VEL_MAX": cam.max_speed_m_s, "MPC_XY_CRUISE": transit,
         "MPC_ACC_HOR": cam.max_accel_m_s2, "MPC_YAWRAUTO_MAX": cam.max_yaw_rate_deg_s,
         "MPC_Z_V_AUTO_UP": cam.climb_rate_m_s, "MPC_Z_V_AUTO_DN": cam.descent_rate_m_s,
         "COM_RCL_EXCEPT": 4, "NAV_DLL_ACT": 0,  # no RC and no GCS link loss action in a dry run

@@ -3,27 +3,26 @@
 Elements follow DJI's WPML reference (Cloud-API-Doc ``dji-wpml``: template-kml, waylines-wpml,
 common-element): ``missionConfig`` (fly-to mode, finish and RC-lost actions, drone enum), one Folder
 per wayline with Placemarks carrying ``executeHeight``, ``waypointSpeed``, heading and turn params and
-``actionGroup``s (``gimbalRotate`` on reaching a leg entry, ``takePhoto`` with a ``multipleTiming`` or
-``multipleDistance`` trigger from entry to exit). One KMZ holds one DJI mission: a chunk of one sortie
-of at most ``camera.max_waypoints`` points, the same chunks as the MSDK JSON. DJI Fly is reported to
-ignore KMZ interval triggers; the MSDK JSON's interval shooting is the reliable path for consumer drones.
+``actionGroup``s (``gimbalRotate`` on reaching a leg entry; ``takePhoto`` with a ``multipleTiming``
+trigger from entry to exit for interval legs, or on reaching each planned photo point for distance
+legs). One KMZ holds one DJI mission: a chunk of one sortie of at most ``camera.max_waypoints``
+points, the same chunks as the MSDK JSON. DJI Fly is reported to ignore KMZ interval triggers; the MSDK
+JSON's interval shooting is the reliable path for consumer drones.
 """
 
 from __future__ import annotations
 
-import io
-import zipfile
 from typing import Any
 
 from lxml import etree
 
 from ofs_mission.adapters.dji.msdk_json import sortie_missions
+from ofs_mission.adapters.export import zip_bytes
 from ofs_mission.mission import Mission
 
 KML_NS = "http://www.opengis.net/kml/2.2"
 WPML_NS = "http://www.dji.com/wpmz/1.0.2"
 NSMAP = {None: KML_NS, "wpml": WPML_NS}
-ZIP_DATE = (2020, 1, 1, 0, 0, 0)  # fixed, so the same mission gives the same bytes
 DEFAULT_DRONE_ENUM = 68  # Mini 4 Pro: undocumented, open projects use 68 (survey-planning.md)
 
 
@@ -157,7 +156,7 @@ def _placemark_actions(groups: _Groups, pm: etree._Element, k: int, p: dict[str,
     return pitch
 
 
-def _folder(doc: etree._Element, mission: Mission, actions: list[dict[str, Any]], waylines: bool) -> None:
+def _folder(doc: etree._Element, actions: list[dict[str, Any]], waylines: bool) -> None:
     folder = etree.SubElement(doc, f"{{{KML_NS}}}Folder")
     _w(folder, "templateId", 0)
     if waylines:
@@ -200,22 +199,25 @@ def _document(mission: Mission, actions: list[dict[str, Any]], last: bool, wayli
         _w(doc, "createTime", 0)
         _w(doc, "updateTime", 0)
     _mission_config(doc, mission, last)
-    _folder(doc, mission, actions, waylines)
+    _folder(doc, actions, waylines)
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def _kmz(mission: Mission, actions: list[dict[str, Any]], last: bool) -> bytes:
+    return zip_bytes([(name, _document(mission, actions, last, waylines))
+                      for name, waylines in (("wpmz/template.kml", False), ("wpmz/waylines.wpml", True))])
 
 
 def kmz_bytes(mission: Mission, sortie: int, part: int = 0) -> bytes:
     """The KMZ of DJI mission ``part`` of ``sortie`` (see ``part_count``)."""
     chunks = sortie_missions(mission, sortie)
-    actions = chunks[part]
-    last = part == len(chunks) - 1
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
-        for name, waylines in (("wpmz/template.kml", False), ("wpmz/waylines.wpml", True)):
-            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            zf.writestr(info, _document(mission, actions, last, waylines))
-    return buf.getvalue()
+    return _kmz(mission, chunks[part], part == len(chunks) - 1)
+
+
+def sortie_kmzs(mission: Mission, sortie: int) -> list[bytes]:
+    """Every KMZ of ``sortie``, one per DJI mission, from one pass over the sortie."""
+    chunks = sortie_missions(mission, sortie)
+    return [_kmz(mission, actions, k == len(chunks) - 1) for k, actions in enumerate(chunks)]
 
 
 def part_count(mission: Mission, sortie: int) -> int:

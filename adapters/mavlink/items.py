@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass
+from dataclasses import MISSING, asdict, dataclass, fields
+from typing import Any
 
 from ofs_mission.adapters.route import RoutePoint, sortie_route, transit_speed_m_s
 from ofs_mission.errors import MissionFormatError
@@ -59,10 +60,27 @@ class MissionItem:
     z: float = 0.0
     mission_type: int = 0
 
+    @classmethod
+    def from_fields(cls, obj: Any) -> MissionItem:
+        """The item held by any object with MISSION_ITEM_INT's attribute names (a pymavlink message, a
+        MAVSDK ``MissionRaw.MissionItem``); a missing optional field takes its default."""
+        return cls(**{f.name: getattr(obj, f.name) if f.default is MISSING else getattr(obj, f.name, f.default)
+                      for f in fields(cls)})
+
+    def as_fields(self) -> dict[str, Any]:
+        """The fields by MISSION_ITEM_INT name, as keyword arguments for a pymavlink or MAVSDK item."""
+        return asdict(self)
+
     @property
     def is_global(self) -> bool:
         """True when x/y are latitude/longitude · 1e7."""
         return self.frame in GLOBAL_FRAMES
+
+    @property
+    def is_home(self) -> bool:
+        """True for ArduPilot's home item (seq 0, NAV_WAYPOINT in MAV_FRAME_GLOBAL), which files and
+        read-backs treat apart: the vehicle replaces it with its own home."""
+        return self.seq == 0 and self.frame == FRAME_GLOBAL and self.command == NAV_WAYPOINT
 
     def key(self) -> tuple:
         """Everything a vehicle must store, float32-rounded, NaN-safe: equal keys mean the same item."""
@@ -140,21 +158,21 @@ def _stop_capture(b: _Builder, leg: Leg) -> None:
 
 
 def _point(b: _Builder, p: RoutePoint, transit: float) -> None:
-    w = p.waypoint
-    if p.role == "entry":
-        assert p.leg is not None
-        b.gimbal(p.leg.gimbal_pitch_deg)
-        b.set_speed(transit)
-        b.nav(NAV_WAYPOINT, w.lat_deg, w.lon_deg, w.alt_rel_m, 0.0, 0.0, 0.0, _heading(w.heading_deg))
-        b.set_speed(p.leg.speed_m_s)
-        _start_capture(b, p.leg)
-    elif p.role == "exit":
-        assert p.leg is not None
-        b.nav(NAV_WAYPOINT, w.lat_deg, w.lon_deg, w.alt_rel_m, 0.0, 0.0, 0.0, _heading(w.heading_deg))
-        _stop_capture(b, p.leg)
-    else:
+    """A route point's NAV_WAYPOINT with the speed, gimbal and camera items around it."""
+    w, leg = p.waypoint, p.leg
+    if leg is None:  # a detour point: transit at its own speed, no photos
         b.set_speed(w.speed_m_s)
-        b.nav(NAV_WAYPOINT, w.lat_deg, w.lon_deg, w.alt_rel_m, 0.0, 0.0, 0.0, _heading(w.heading_deg))
+    elif p.role == "entry":
+        b.gimbal(leg.gimbal_pitch_deg)
+        b.set_speed(transit)
+    b.nav(NAV_WAYPOINT, w.lat_deg, w.lon_deg, w.alt_rel_m, 0.0, 0.0, 0.0, _heading(w.heading_deg))
+    if leg is None:
+        return
+    if p.role == "entry":
+        b.set_speed(leg.speed_m_s)
+        _start_capture(b, leg)
+    else:
+        _stop_capture(b, leg)
 
 
 def mission_items(mission: Mission, sortie: int, firmware: str = "px4") -> list[MissionItem]:

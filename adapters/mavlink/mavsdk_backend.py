@@ -33,18 +33,6 @@ def mavsdk_url(connection: str) -> str:
     return f"serial://{device}:{baud or 57600}"
 
 
-def _to_raw(raw_mod: Any, it: MissionItem) -> Any:
-    return raw_mod.MissionItem(seq=it.seq, frame=it.frame, command=it.command, current=it.current,
-                               autocontinue=it.autocontinue, param1=it.param1, param2=it.param2, param3=it.param3,
-                               param4=it.param4, x=it.x, y=it.y, z=it.z, mission_type=it.mission_type)
-
-
-def _from_raw(r: Any) -> MissionItem:
-    return MissionItem(seq=r.seq, frame=r.frame, command=r.command, current=r.current, autocontinue=r.autocontinue,
-                       param1=r.param1, param2=r.param2, param3=r.param3, param4=r.param4, x=r.x, y=r.y, z=r.z,
-                       mission_type=r.mission_type)
-
-
 class Session:
     """MissionRaw on the first autopilot MAVSDK finds on the link."""
 
@@ -61,7 +49,7 @@ class Session:
 
     def upload(self, items: Sequence[MissionItem], progress: ProgressFn | None = None) -> int:
         """Upload through MissionRaw.upload_mission (blocking); 0 retransmissions reported."""
-        raw = [_to_raw(self.mod, i) for i in items]
+        raw = [self.mod.MissionItem(**it.as_fields()) for it in items]
         self._call(f"mission upload of {len(items)} items", self.raw.upload_mission, raw)
         if progress:
             progress("upload", len(items), len(items))
@@ -75,7 +63,7 @@ class Session:
             if exc.result.name == "NO_MISSION_AVAILABLE":
                 return [], 0
             raise LinkError(f"mission download failed: MAVSDK MissionRaw {exc.result.name}") from None
-        items = [_from_raw(r) for r in raw]
+        items = [MissionItem.from_fields(r) for r in raw]
         if progress:
             progress("verify", len(items), len(items))
         return items, 0

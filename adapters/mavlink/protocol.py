@@ -110,15 +110,7 @@ class Link:
 
     def item_msg(self, it: MissionItem) -> Any:
         """MISSION_ITEM_INT for ``it`` addressed to the target."""
-        return MAV.MAVLink_mission_item_int_message(
-            self.target[0], self.target[1], it.seq, it.frame, it.command, it.current, it.autocontinue,
-            it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, it.mission_type)
-
-
-def _from_msg(m: Any) -> MissionItem:
-    return MissionItem(seq=m.seq, frame=m.frame, command=m.command, current=m.current, autocontinue=m.autocontinue,
-                       param1=m.param1, param2=m.param2, param3=m.param3, param4=m.param4, x=m.x, y=m.y, z=m.z,
-                       mission_type=getattr(m, "mission_type", 0))
+        return MAV.MAVLink_mission_item_int_message(*self.target, **it.as_fields())
 
 
 class _Upload:
@@ -257,7 +249,7 @@ class Session:
             req = MAV.MAVLink_mission_request_int_message(*link.target, seq, MISSION)
             m, n = self._exchange(req, ("MISSION_ITEM_INT",), lambda m, s=seq: m.seq == s, f"item {seq}/{count}",
                                   RESTART_S)
-            items.append(_from_msg(m))
+            items.append(MissionItem.from_fields(m))
             resent += n
             if progress:
                 progress("verify", seq + 1, count)

@@ -10,13 +10,7 @@ import json
 import math
 from typing import Any
 
-from ofs_mission.adapters.mavlink.items import (
-    FRAME_GLOBAL,
-    GLOBAL_FRAMES,
-    NAV_WAYPOINT,
-    MissionItem,
-    mission_items,
-)
+from ofs_mission.adapters.mavlink.items import NAV_WAYPOINT, MissionItem, mission_items
 from ofs_mission.adapters.route import transit_speed_m_s
 from ofs_mission.mission import Mission
 
@@ -40,7 +34,7 @@ def _coords(it: MissionItem) -> tuple[float, float]:
 
 def _without_home(items: list[MissionItem]) -> list[MissionItem]:
     """Drop ArduPilot's seq-0 home item (files carry home separately)."""
-    if items and items[0].seq == 0 and items[0].frame == FRAME_GLOBAL and items[0].command == NAV_WAYPOINT:
+    if items and items[0].is_home:
         return items[1:]
     return items
 
@@ -101,7 +95,7 @@ def waypoints_lines(items: list[MissionItem], home: tuple[float, float, float]) 
                                        f"{home[0]:.8f}", f"{home[1]:.8f}", _num(home[2]), "1"])]
     for k, it in enumerate(_without_home(items), start=1):
         x, y = _coords(it)
-        xy = [f"{x:.8f}", f"{y:.8f}"] if it.frame in GLOBAL_FRAMES else [_num(x), _num(y)]
+        xy = [f"{x:.8f}", f"{y:.8f}"] if it.is_global else [_num(x), _num(y)]
         fields = [str(k), "0", str(FILE_FRAME.get(it.frame, it.frame)), str(it.command),
                   *(_num(v) for v in (it.param1, it.param2, it.param3, it.param4)), *xy, _num(it.z),
                   str(it.autocontinue)]

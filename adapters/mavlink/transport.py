@@ -16,7 +16,7 @@ from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from typing import Protocol
 
-from ofs_mission.adapters.mavlink.items import FRAME_GLOBAL, NAV_TAKEOFF, NAV_WAYPOINT, MissionItem, f32
+from ofs_mission.adapters.mavlink.items import NAV_TAKEOFF, NAV_WAYPOINT, MissionItem, f32
 from ofs_mission.errors import LinkError, MissionFormatError
 
 log = logging.getLogger(__name__)
@@ -145,10 +145,7 @@ def compare(sent: Sequence[MissionItem], stored: Sequence[MissionItem]) -> str:
     """
     if len(sent) != len(stored):
         return f"the vehicle holds {len(stored)} items, {len(sent)} were sent"
-    skip_home = sent[0].command == NAV_WAYPOINT and sent[0].frame == FRAME_GLOBAL
     for a, b in zip(sent, stored, strict=True):
-        if skip_home and a.seq == 0:
-            continue
-        if not same_item(a, b):
+        if not a.is_home and not same_item(a, b):
             return f"item {a.seq} differs: sent {a}, vehicle holds {b}"
     return ""

@@ -61,13 +61,14 @@ def _print_summary(report, paths) -> None:  # type: ignore[no-untyped-def]
     from rich.table import Table
 
     table = Table(title=f"dry run ({report.engine})")
-    for name in ("sortie", "photos planned/taken/missed", "time planned/flown [s]", "battery used/usable [Wh]",
+    for name in ("sortie", "photos planned/taken/missed", "time planned/flown [s]", "battery planned/used/usable [Wh]",
                  "max deviation [m]"):
         table.add_column(name)
     for s in report.sorties:
         table.add_row(str(s.index), f"{s.photos_planned}/{s.photos_taken}/{s.photos_missed}",
                       f"{s.flight_time_planned_s:.0f}/{s.flight_time_flown_s:.0f}",
-                      f"{s.battery_used_wh:.2f}/{s.battery_usable_wh:.2f}", f"{s.max_path_deviation_m:.1f}")
+                      f"{s.battery_planned_wh:.2f}/{s.battery_used_wh:.2f}/{s.battery_usable_wh:.2f}",
+                      f"{s.max_path_deviation_m:.1f}")
     console = Console()
     console.print(table)
     for d in report.directions:

@@ -95,3 +95,26 @@ def test_cli_upload_silent_vehicle_exits_2(mission_file, fake_vehicle, capsys):
                  "--timeout", "0.5"])
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("error: the vehicle stopped answering") and err.count("\n") == 1
+
+
+def test_cli_choices_and_defaults_match_the_library():
+    """The CLIs keep their own copies of the choices (imports stay lazy); they must not drift."""
+    from ofs_mission.adapters.mavlink import transport
+    from ofs_mission.adapters.mavlink.items import FIRMWARES
+    from ofs_mission.cli import export as export_cli
+    from ofs_mission.cli import upload as upload_cli
+
+    exp = {p.name: p for p in export_cli.command.params}
+    assert tuple(exp["fmt"].type.choices) == FORMATS
+    assert tuple(exp["firmware"].type.choices) == FIRMWARES
+    up = {p.name: p for p in upload_cli.command.params}
+    assert tuple(up["backend"].type.choices) == tuple(transport.BACKENDS)
+    assert tuple(up["firmware"].type.choices) == FIRMWARES
+    assert (up["timeout_s"].default, up["retries"].default) == (transport.DEFAULT_TIMEOUT_S, transport.DEFAULT_RETRIES)
+
+
+def test_negative_sortie_is_refused(mav_mission):
+    with pytest.raises(MissionFormatError, match="start at 0"):
+        export_mission(mav_mission, "plan", -1)
+    with pytest.raises(MissionFormatError, match="start at 0"):
+        export_mission(mav_mission, "dji-json", -1)

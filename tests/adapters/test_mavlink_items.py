@@ -97,3 +97,22 @@ def test_bad_sortie_and_firmware(mav_mission):
         mi.mission_items(mav_mission, 9)
     with pytest.raises(MissionFormatError, match="firmware"):
         mi.mission_items(mav_mission, 0, "inav")
+
+
+def test_fields_round_trip_through_pymavlink_and_mavsdk_items(dji_mission):
+    """``as_fields``/``from_fields`` carry every field through the real wire and MissionRaw types."""
+    from mavsdk.plugins import mission_raw
+    from pymavlink import mavutil
+
+    mav = mavutil.mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    for it in mi.mission_items(dji_mission, 0, "px4")[:12]:
+        msg = mavutil.mavlink.MAVLink_mission_item_int_message(1, 1, **it.as_fields())
+        decoded = mav.decode(bytearray(msg.pack(mav)))
+        assert mi.MissionItem.from_fields(decoded).key() == it.key()
+        assert mi.MissionItem.from_fields(mission_raw.MissionItem(**it.as_fields())) == it
+
+
+def test_home_item_only_for_ardupilot(mav_mission):
+    apm, px4 = mi.mission_items(mav_mission, 0, "ardupilot"), mi.mission_items(mav_mission, 0, "px4")
+    assert [it.seq for it in apm if it.is_home] == [0]
+    assert not any(it.is_home for it in px4)

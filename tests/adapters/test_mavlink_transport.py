@@ -98,3 +98,29 @@ def test_read_back_mismatch_is_detected():
 def test_unknown_backend():
     with pytest.raises(LinkError, match="unknown MAVLink backend"):
         transport.upload("udpout:127.0.0.1:9", _synthetic(2), backend="carrier-pigeon")
+
+
+def test_every_mission_result_has_a_message():
+    """Every MAV_MISSION_RESULT pymavlink knows maps to an operator sentence naming the code."""
+    from pymavlink import mavutil
+
+    from ofs_mission.adapters.mavlink import ack
+
+    codes = {k: e.name for k, e in mavutil.mavlink.enums["MAV_MISSION_RESULT"].items()
+             if not e.name.endswith("ENUM_END")}
+    assert set(codes) == set(ack.MESSAGES)
+    for code, name in codes.items():
+        if code:
+            assert name in ack.describe(code) and name in str(ack.rejected(code, "upload"))
+    assert "unknown MAV_MISSION_RESULT 99" in ack.describe(99)
+
+
+@pytest.mark.parametrize(("connection", "url"), [
+    ("udpout:127.0.0.1:14540", "udpout://127.0.0.1:14540"), ("udpin:0.0.0.0:14550", "udpin://0.0.0.0:14550"),
+    ("udp:0.0.0.0:14550", "udpin://0.0.0.0:14550"), ("tcp:10.0.0.2:5760", "tcpout://10.0.0.2:5760"),
+    ("tcpin:0.0.0.0:5760", "tcpin://0.0.0.0:5760"), ("/dev/ttyUSB0,921600", "serial:///dev/ttyUSB0:921600"),
+    ("/dev/ttyACM0", "serial:///dev/ttyACM0:57600"), ("udpin://0.0.0.0:14550", "udpin://0.0.0.0:14550")])
+def test_mavsdk_url(connection, url):
+    from ofs_mission.adapters.mavlink.mavsdk_backend import mavsdk_url
+
+    assert mavsdk_url(connection) == url

@@ -8,6 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from ofs_mission.errors import SitlError
 from ofs_mission.flight_time import FlightModel
 from ofs_mission.geo.area import load_area
 from ofs_mission.geo.camera import load_camera
@@ -95,6 +96,23 @@ def test_flight_time_within_ten_percent_of_planner(fixture: str, request: pytest
         assert s.flight_time_flown_s == pytest.approx(s.flight_time_planned_s, rel=0.10)
         # the planner models the same ramps and yaw; only its 1 s gimbal allowance differs
         assert s.flight_time_flown_s == pytest.approx(s.flight_time_planned_s, rel=0.02)
+        # the same PowerModel on the same trapezoids: sampled energy meets the planner's closed form
+        assert s.battery_planned_wh == mission.sorties[s.index].energy_wh > 0
+        assert s.battery_used_wh == pytest.approx(s.battery_planned_wh, rel=0.01)
+    assert report.warnings == ()
+
+
+def test_energy_far_from_the_plan_is_a_warning(distance_mission: Mission) -> None:
+    sortie = replace(distance_mission.sorties[0], energy_wh=distance_mission.sorties[0].energy_wh / 2)
+    _, report = fly_all(replace(distance_mission, sorties=(sortie,)))
+    assert len(report.warnings) == 1 and report.warnings[0].endswith(f"planned {sortie.energy_wh:.2f} Wh")
+    assert report.ok  # a warning, not a problem
+
+
+def test_sortie_without_legs_is_a_readable_error(distance_mission: Mission) -> None:
+    empty = replace(distance_mission.sorties[0], leg_indices=(), approach_paths=())
+    with pytest.raises(SitlError, match="sortie 0 has no legs"):
+        fly_kinematic(replace(distance_mission, sorties=(empty,)), 0)
 
 
 def test_too_fast_mission_misses_photos(distance_mission: Mission) -> None:

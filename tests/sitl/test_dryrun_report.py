@@ -80,7 +80,7 @@ def test_flight_log_rejects_wrong_columns(tmp_path: Path) -> None:
         read_flight_log(bad)
 
 
-def test_report_json_round_trips(dryrun_dir: Path) -> None:
+def test_report_json_round_trips(dryrun_dir: Path, small_mission: Mission) -> None:
     data = json.loads((dryrun_dir / "dryrun.json").read_text())
     assert data["schema"] == "ofs.dryrun/1" and data["ok"] is True
     report = DryRunReport.from_dict(data)
@@ -91,7 +91,11 @@ def test_report_json_round_trips(dryrun_dir: Path) -> None:
     assert load_report(dryrun_dir / "dryrun.json") == report
     s = report.sorties[0]
     assert s.photos_taken == s.photos_planned and s.photos_missed == 0
+    assert s.battery_planned_wh == small_mission.sorties[0].energy_wh > 0
     assert 0 < s.battery_used_wh < s.battery_usable_wh
+    for sortie in data["sorties"]:  # a report written before battery_planned_wh existed still loads
+        del sortie["battery_planned_wh"]
+    assert DryRunReport.from_dict(data).sorties[0].battery_planned_wh == 0.0
 
 
 def test_dryrun_png_is_a_picture(dryrun_dir: Path) -> None:

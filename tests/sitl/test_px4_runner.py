@@ -19,6 +19,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 from ofs_mission.errors import SitlError  # noqa: E402
+from ofs_mission.flight_time import FlightModel  # noqa: E402
 from ofs_mission.geo.area import load_area  # noqa: E402
 from ofs_mission.geo.camera import load_camera  # noqa: E402
 from ofs_mission.mission import Mission  # noqa: E402
@@ -71,6 +72,9 @@ def test_environment_sets_sih_home_and_survey_parameters(mission: Mission) -> No
     assert env["PX4_PARAM_TRIG_MODE"] == "4" and env["PX4_PARAM_MNT_MODE_IN"] == "4"
     assert float(env["PX4_PARAM_MIS_TAKEOFF_ALT"]) == 50.0 and float(env["PX4_PARAM_RTL_RETURN_ALT"]) == 50.0
     assert float(env["PX4_PARAM_MPC_ACC_HOR"]) == mission.camera.max_accel_m_s2
+    transit = FlightModel.from_camera(mission.camera, mission.settings.transit_speed_m_s).transit_speed_m_s
+    assert float(env["PX4_PARAM_MPC_XY_CRUISE"]) == pytest.approx(transit, rel=1e-5)  # as the planner timed it
+    assert float(env["PX4_PARAM_MPC_XY_VEL_MAX"]) == pytest.approx(mission.camera.max_speed_m_s, rel=1e-5)
     assert "PX4_PARAM_STALE" not in env and env["PATH"] == "/usr/bin"
 
 
