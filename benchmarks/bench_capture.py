@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--images", type=int, default=60)
-    ap.add_argument("--quick", action="store_true", help="Only the 640×480 shadows row, 1 and 2 workers.")
+    ap.add_argument("--quick", action="store_true", help="Only the 640×480 shadows row (one worker).")
     args = ap.parse_args(argv)
     scene = generate_scene(1, (200.0, 200.0), "block", max_height_m=60.0)
     mission = _mission(scene)

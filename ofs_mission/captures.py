@@ -71,6 +71,11 @@ class CaptureCamera:
         """3×3 intrinsic matrix K (pixel centres at integer + 0.5 when cx = width / 2)."""
         return _k(self.fx_px, self.fy_px, self.cx_px, self.cy_px)
 
+    def record_fields(self) -> dict[str, Any]:
+        """The camera keys every record repeats (records are flat): ``CaptureRecord(..., **cam.record_fields())``."""
+        return {"camera_model": self.model, "width_px": self.width_px, "height_px": self.height_px,
+                "fx_px": self.fx_px, "fy_px": self.fy_px, "cx_px": self.cx_px, "cy_px": self.cy_px}
+
 
 @dataclass(frozen=True, kw_only=True)
 class CaptureRecord:
@@ -125,6 +130,15 @@ class CaptureRecord:
         """3×3 intrinsic matrix K of this image."""
         return _k(self.fx_px, self.fy_px, self.cx_px, self.cy_px)
 
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict of this record, unknown keys read earlier included."""
+        return _plain(self)
+
+    @classmethod
+    def from_dict(cls, data: Any, where: str = "capture record") -> CaptureRecord:
+        """Parse and validate one record (unknown keys into ``extra``); problems are one ``CaptureFormatError``."""
+        return _build(cls, data, where)
+
     def position_local(self, frame: LocalFrame) -> np.ndarray:
         """(x east, y north, z = alt_rel_m) of the reported position in ``frame``."""
         x, y = frame.to_local(self.lon_deg, self.lat_deg)
@@ -169,7 +183,7 @@ class CaptureManifest:
             "mission": self.mission,
             "origin": _plain(self.origin),
             "camera": _plain(self.camera),
-            "records": [_plain(r) for r in self.records],
+            "records": [r.to_dict() for r in self.records],
         }
 
     @classmethod
@@ -186,7 +200,7 @@ class CaptureManifest:
             return cls(
                 origin=_build(CaptureOrigin, data["origin"], "origin"),
                 camera=_build(CaptureCamera, data["camera"], "camera"),
-                records=tuple(_build(CaptureRecord, r, f"record {i}") for i, r in enumerate(records)),
+                records=tuple(CaptureRecord.from_dict(r, f"record {i}") for i, r in enumerate(records)),
                 mission=str(data.get("mission", "")),
                 extra={k: v for k, v in data.items() if k not in known},
             )

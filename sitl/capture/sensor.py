@@ -15,6 +15,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from ofs_mission.sitl.scene.io import to_srgb8
+
 LUMA = np.array([0.2126, 0.7152, 0.0722], np.float32)
 
 
@@ -167,10 +169,4 @@ def _vignette(h: int, w: int, strength: float) -> np.ndarray:
 LUT_SIZE = 4096
 
 
-def _srgb_lut() -> np.ndarray:
-    x = np.linspace(0.0, 1.0, LUT_SIZE)
-    srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-    return (srgb * 255.0 + 0.5).astype(np.uint8)
-
-
-_SRGB_LUT = _srgb_lut()
+_SRGB_LUT = to_srgb8(np.linspace(0.0, 1.0, LUT_SIZE))

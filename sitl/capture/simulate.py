@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from ofs_mission.captures import CaptureCamera, CaptureManifest, CaptureOrigin, CaptureRecord, save_captures
+from ofs_mission.captures import CaptureManifest, CaptureOrigin, CaptureRecord, save_captures
 from ofs_mission.errors import SceneError
 from ofs_mission.fileio import atomic_write_bytes, atomic_write_text
 from ofs_mission.mission import Mission
@@ -71,6 +71,8 @@ def simulate_captures(mission: Mission, scene: Scene, shots: list[Shot], out_dir
     if not shots:
         raise SceneError("no captures to render (the mission has no photos)")
     camera = PinholeCamera.from_profile(mission.camera, options.scale, options.width_px)
+    capture_camera = camera.to_capture_camera(mission.camera.name)
+    camera_fields = capture_camera.record_fields()
     _check_inside(scene, shots)
     (out_dir / "truth").mkdir(parents=True, exist_ok=True)
     gnss = GnssError(options.noise, np.random.default_rng(np.random.SeedSequence([options.seed, 0x6175])))
@@ -87,7 +89,7 @@ def simulate_captures(mission: Mission, scene: Scene, shots: list[Shot], out_dir
         shot, pose = shots[i], poses[i]
         hits.append(hit)
         rng = np.random.default_rng(np.random.SeedSequence([options.seed, i, 0x9E55]))
-        records.append(_record(i, names[i], shot, pose, scene, camera, mission, gnss, rng, options, sha))
+        records.append(_record(i, names[i], shot, pose, scene, camera_fields, gnss, rng, options, sha))
         truths.append(_truth_entry(names[i], shot, pose, scene, camera, exposure, hit, options.truth_maps))
         if thumb is not None and len(sheet) < 16:
             sheet.append(thumb)
@@ -96,9 +98,7 @@ def simulate_captures(mission: Mission, scene: Scene, shots: list[Shot], out_dir
     manifest = CaptureManifest(
         origin=CaptureOrigin(lat_deg=mission.home.lat_deg, lon_deg=mission.home.lon_deg,
                              alt_amsl_m=scene.ground_alt_amsl_m),
-        camera=CaptureCamera(model=mission.camera.name, width_px=camera.width_px, height_px=camera.height_px,
-                             fx_px=camera.fx_px, fy_px=camera.fy_px, cx_px=camera.cx_px, cy_px=camera.cy_px),
-        records=tuple(records), mission=mission.name,
+        camera=capture_camera, records=tuple(records), mission=mission.name,
     )
     _write_truth(out_dir / "truth", scene, camera, options, truths, sheet)
     save_captures(manifest, out_dir / "captures.json")
@@ -204,9 +204,8 @@ def _blur(pose: CameraPose, shot: Shot, camera: PinholeCamera, frame: Frame,
     return image_motion_px(pose.rotation_wc, np.asarray(shot.velocity_m_s), sensor.shutter_s, camera.fx_px, centre_t)
 
 
-def _record(i: int, name: str, shot: Shot, pose: CameraPose, scene: Scene, camera: PinholeCamera,
-            mission: Mission, gnss: GnssError, rng: np.random.Generator, options: CaptureOptions,
-            sha256: str) -> CaptureRecord:
+def _record(i: int, name: str, shot: Shot, pose: CameraPose, scene: Scene, camera_fields: dict[str, Any],
+            gnss: GnssError, rng: np.random.Generator, options: CaptureOptions, sha256: str) -> CaptureRecord:
     """What the drone reports: the true pose plus GNSS, barometer and attitude noise."""
     n = options.noise
     err = gnss.sample(shot.time_s)
@@ -223,9 +222,7 @@ def _record(i: int, name: str, shot: Shot, pose: CameraPose, scene: Scene, camer
         alt_m=round(scene.ground_alt_amsl_m + z + float(err[2]), 3),
         alt_rel_m=round(z + float(rng.normal(0.0, n.baro_sigma_m)), 3),
         heading_deg=round(float(heading), 3), gimbal_pitch_deg=round(pitch, 3), gimbal_yaw_deg=round(float(yaw), 3),
-        camera_model=mission.camera.name, width_px=camera.width_px, height_px=camera.height_px,
-        fx_px=camera.fx_px, fy_px=camera.fy_px, cx_px=camera.cx_px, cy_px=camera.cy_px,
-        sha256=sha256,
+        sha256=sha256, **camera_fields,
     )
 
 

@@ -7,10 +7,11 @@ centre at (u + 0.5, v + 0.5). ``R_cw`` maps camera to world (columns: right, dow
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ofs_mission.captures import CaptureCamera
 from ofs_mission.geo.camera import Camera
 from ofs_mission.geo.footprint import camera_axes
 
@@ -34,6 +35,10 @@ class PinholeCamera:
         height = max(6, int(round(camera.image_height_px * s)))
         f = camera.focal_length_px * s
         return cls(width_px=width, height_px=height, fx_px=f, fy_px=f, cx_px=width / 2.0, cy_px=height / 2.0)
+
+    def to_capture_camera(self, model: str) -> CaptureCamera:
+        """The manifest's ``camera`` entry (``ofs.captures/1``) for images rendered with these intrinsics."""
+        return CaptureCamera(model=model, **asdict(self))
 
     @property
     def matrix(self) -> np.ndarray:

@@ -187,14 +187,8 @@ class Renderer:
                        np.float32(lighting.sky_irradiance), reflection, bool(spec.size), out, vis)
         return out, t, tri, vis
 
-    def _bounce(self, points: np.ndarray, d: np.ndarray, n: np.ndarray, angle: float | np.ndarray,
-                lighting: Lighting) -> np.ndarray:
-        """Radiance seen in the mirror direction from ``points`` (one bounce: no shadows, no further mirrors)."""
-        r = d - 2.0 * np.einsum("ij,ij->i", d, n)[:, None] * n
-        return self._mirrored(np.ascontiguousarray(np.hstack([points, r]), np.float32), angle, lighting)
-
     def _mirrored(self, rays: np.ndarray, angle: float | np.ndarray, lighting: Lighting) -> np.ndarray:
-        """Radiance along (M, 6) mirrored rays (their pixel footprint doubles)."""
+        """Radiance along (M, 6) mirrored rays (their pixel footprint doubles; no shadows, no further mirrors)."""
         secondary = replace(lighting, shadows=False, reflections=False)
         return self.shade(rays, 2.0 * np.asarray(angle, np.float32), secondary)[0]
 
@@ -252,7 +246,7 @@ class Renderer:
         r = ds - 2.0 * np.einsum("ij,ij->i", ds, ns)[:, None] * ns
         if lighting.reflections:
             a = angle[spec] if isinstance(angle, np.ndarray) else angle
-            reflected = self._bounce(points[spec], ds, ns, a, lighting)
+            reflected = self._mirrored(np.ascontiguousarray(np.hstack([points[spec], r]), np.float32), a, lighting)
         else:
             reflected = np.where(r[:, 2:3] > 0, sky_radiance(r), np.float32(0.06))
         glint = lighting.sun_irradiance * 40.0 * np.exp(-((1.0 - np.clip(_dot3(r, s), -1, 1)) / 2e-3)) * vis[spec]

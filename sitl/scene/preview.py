@@ -28,14 +28,10 @@ def render_top_down(scene: Scene, max_px: int = 800) -> np.ndarray:
     rays[:, 2] = TOP_Z_M
     rays[:, 5] = -1.0
     renderer = Renderer(scene.mesh, scene.textures)
-    radiance, t, _tri, _lit = renderer.shade(rays, px_m / np.maximum(t_guess(rays), 1.0), Lighting())
+    # every ray starts TOP_Z_M above the ground: a fine footprint estimate for the mip levels
+    radiance, _t, _tri, _lit = renderer.shade(rays, np.float32(px_m) / np.float32(TOP_Z_M), Lighting())
     gain = 0.2 / max(float(radiance.mean()), 1e-4)  # the capture simulator's auto-exposure target
     return to_srgb8(radiance * gain).reshape(h, w, 3)
-
-
-def t_guess(rays: np.ndarray) -> np.ndarray:
-    """Distance from the preview plane to the ground (a fine footprint estimate for mip levels)."""
-    return rays[:, 2].astype(np.float32)
 
 
 def write_preview(scene: Scene, path: Path, max_px: int = 800) -> Path:

@@ -72,6 +72,20 @@ def test_capture_record_intrinsics_and_local_position(manifest):
     assert xyz[2] == 60.0
 
 
+def test_capture_record_round_trips_alone_and_takes_the_cameras_fields(manifest):
+    rec = manifest.records[1]
+    data = {**rec.to_dict(), "exposure_s": 0.001}
+    back = CaptureRecord.from_dict(json.loads(json.dumps(data)))
+    assert back == rec and back.to_dict() == data and back.extra == {"exposure_s": 0.001}
+    with pytest.raises(CaptureFormatError, match="^upload: expected an object"):
+        CaptureRecord.from_dict([1, 2], "upload")
+    fields = manifest.camera.record_fields()
+    assert fields == {"camera_model": "mini4pro", "width_px": 320, "height_px": 240, "fx_px": 232.5,
+                      "fy_px": 232.5, "cx_px": 160.0, "cy_px": 120.0}
+    values = {k: v for k, v in rec.to_dict().items() if k not in fields}
+    assert CaptureRecord(**values, **fields) == rec
+
+
 @pytest.mark.parametrize("over, message", [
     ({"file_name": "../etc/passwd"}, "plain file name"),
     ({"lat_deg": 95.0}, "out of range"),

@@ -86,6 +86,8 @@ def test_capture_manifest_validates_and_round_trips(capture):
     assert CaptureManifest.from_dict(back.to_dict()) == back
     rec = back.records[0]
     assert rec.camera_model == "mini4pro" and rec.width_px == 160 and rec.fx_px == pytest.approx(160 * 6.7 / 9.6)
+    assert back.camera.width_px == 160 and back.camera.height_px == 120 and back.camera.cx_px == 80.0
+    assert all(np.array_equal(r.matrix(), back.camera.matrix()) for r in back.records)  # one camera, every image
     times = [r.timestamp_s for r in back.records]
     assert times == sorted(times)
     import hashlib
