@@ -19,7 +19,7 @@ from typing import Any
 import httpx
 
 from ofs_mission.appsim.client import InjectedDrop, ServiceClient
-from ofs_mission.captures import CaptureRecord, load_captures
+from ofs_mission.captures import CaptureManifest, CaptureRecord, load_captures
 from ofs_mission.errors import CaptureFormatError, ServiceError
 
 log = logging.getLogger(__name__)
@@ -76,9 +76,13 @@ def flight_order(records: tuple[CaptureRecord, ...], sortie: int | None) -> list
 
 
 def run_app_sim(server: str, token: str, survey_id: str, captures_dir: Path, settings: SimSettings,
-                progress: Callable[[int], None] | None = None) -> DeliveryReport:
-    """Download the mission, upload every frame of the chosen sortie, return the delivery report."""
-    manifest = load_captures(captures_dir)
+                progress: Callable[[int], None] | None = None,
+                manifest: CaptureManifest | None = None) -> DeliveryReport:
+    """Download the mission, upload every frame of the chosen sortie, return the delivery report.
+
+    ``manifest`` is ``captures_dir``'s ``captures.json`` when the caller has already read it.
+    """
+    manifest = load_captures(captures_dir) if manifest is None else manifest
     records = flight_order(manifest.records, settings.sortie)
     if not records:
         raise CaptureFormatError(f"{captures_dir}: no capture of sortie {settings.sortie} in the manifest")
@@ -107,8 +111,7 @@ def check_access(server: str, token: str, survey_id: str, settings: SimSettings)
 
 def _download(client: ServiceClient, survey_id: str, settings: SimSettings, sorties: set[int]) -> int:
     """Fetch the full mission and each flown sortie in the app's format (as the phone does before take-off)."""
-    mission = _with_retries(lambda: client.get_json(f"/v1/surveys/{survey_id}/mission"), settings)
-    size = len(str(mission))
+    size = len(_with_retries(partial(client.get_bytes, f"/v1/surveys/{survey_id}/mission"), settings))
     for s in sorted(sorties):
         path = f"/v1/surveys/{survey_id}/sorties/{s}/mission?format={settings.mission_format}"
         size += len(_with_retries(partial(client.get_bytes, path), settings))

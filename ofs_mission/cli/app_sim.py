@@ -47,17 +47,19 @@ def command(server: str, survey_id: str, captures_dir: str, token: str | None, t
             feedback: bool, as_json: bool, **behaviour: Any) -> None:
     """Download SURVEY's mission, upload the frames of CAPTURES in flight order, report delivery."""
     from ofs_mission.appsim.report import feedback_summary, print_delivery, print_feedback
-    from ofs_mission.appsim.simulate import SimSettings, check_access, request_feedback, run_app_sim
+    from ofs_mission.appsim.simulate import SimSettings, check_access, flight_order, request_feedback, run_app_sim
     from ofs_mission.captures import load_captures
 
     secret = read_token(token, token_file)
     settings = SimSettings(**behaviour)  # sortie, realtime, drop, seed, backoff_s, max_attempts, mission_format
     check_access(server, secret, survey_id, settings)
-    total = sum(1 for r in load_captures(captures_dir).records if settings.sortie in (None, r.sortie))
+    manifest = load_captures(captures_dir)
+    total = len(flight_order(manifest.records, settings.sortie))
     from tqdm import tqdm
 
     with tqdm(total=total, unit="frame", desc="uploading", disable=True if as_json else None, leave=False) as bar:
-        report = run_app_sim(server, secret, survey_id, Path(captures_dir), settings, progress=bar.update)
+        report = run_app_sim(server, secret, survey_id, Path(captures_dir), settings, progress=bar.update,
+                             manifest=manifest)
     result = request_feedback(server, secret, survey_id) if feedback else None
     if as_json:
         summary = feedback_summary(result) if result is not None else None

@@ -31,9 +31,9 @@ class ServiceState:
         self.token, self.token_created = load_or_create_token(config.token_path)
         self.store = Store(config.data_dir)
         self.recovered = self.store.recover()
-        self.jobs = JobRunner(self.store, workers=config.job_workers)
         self._missions: dict[str, Mission] = {}
         self._lock = threading.Lock()
+        self.jobs = JobRunner(self.store, workers=config.job_workers, mission_of=self.mission)
 
     def mission(self, survey_id: str) -> Mission:
         """The survey's mission (missions never change, so each is read once); 404 if unknown."""

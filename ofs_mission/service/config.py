@@ -24,16 +24,6 @@ class ServiceConfig:
         object.__setattr__(self, "data_dir", Path(self.data_dir))
 
     @property
-    def db_path(self) -> Path:
-        """The SQLite database."""
-        return self.data_dir / "ofs.db"
-
-    @property
     def token_path(self) -> Path:
-        """The bearer-token file (mode 0600)."""
+        """The bearer-token file (mode 0600); the database and survey files are the ``Store``'s."""
         return self.data_dir / "token"
-
-    @property
-    def surveys_dir(self) -> Path:
-        """Per-survey files: mission.json and frames/."""
-        return self.data_dir / "surveys"

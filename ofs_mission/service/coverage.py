@@ -3,7 +3,9 @@
 From each received record's GPS position, barometric height and gimbal pitch/yaw the image footprint
 is projected onto the ground (flat ground at home height, as the planner assumes). Per view direction
 that gives the realised front overlap (consecutive photos of a strip), the realised side overlap
-(neighbouring strips), and the gaps: the parts of the area that fewer than ``min_views`` received
+(neighbouring strips), with the footprint extents measured on the planner's track axes exactly as the
+dry run measures them (``sitl.dryrun_overlap``), so a perfectly received plan realises exactly the
+requested overlap; and the gaps: the parts of the area that fewer than ``min_views`` received
 images of that direction see (counted on a grid of at most ``MAX_CELLS`` cells).
 """
 
@@ -22,7 +24,9 @@ from ofs_mission.captures import CaptureRecord
 from ofs_mission.errors import GeometryError
 from ofs_mission.geo.area import json_lists
 from ofs_mission.geo.footprint import compute_footprint
+from ofs_mission.geo.strips import track_axes
 from ofs_mission.mission import Leg, Mission
+from ofs_mission.sitl.dryrun_overlap import footprint_extent_m, track_azimuth_deg
 
 DEFAULT_MIN_GAP_M2 = 25.0  # smaller holes are not worth a flight
 DEFAULT_MIN_VIEWS = 2  # a ground point needs two images of a direction to be triangulated from it
@@ -39,8 +43,8 @@ class Shot:
     leg: Leg
     xy: np.ndarray
     footprint: Polygon
-    along_chord_m: float
-    across_chord_m: float
+    along_m: float  # footprint extent along the track, as the planner measures it
+    across_m: float
 
 
 def coverage_job(ctx: Any) -> dict[str, Any]:
@@ -113,16 +117,10 @@ def _shots(mission: Mission, records: Any) -> tuple[list[Shot], list[dict[str, s
         except GeometryError as exc:
             unusable.append({"id": rec.id, "reason": str(exc)})
             continue
-        track = _track_azimuth(mission, leg)
-        shots.append(Shot(rec, leg, pos, shapely.affinity.translate(fp.polygon, pos[0], pos[1]),
-                          fp.chord_m(track), fp.chord_m(track + 90.0)))
+        along, across = footprint_extent_m(mission.camera, rec.alt_rel_m, rec.gimbal_pitch_deg,
+                                           rec.gimbal_yaw_deg, track_azimuth_deg(mission, leg))
+        shots.append(Shot(rec, leg, pos, shapely.affinity.translate(fp.polygon, pos[0], pos[1]), along, across))
     return shots, unusable
-
-
-def _track_azimuth(mission: Mission, leg: Leg) -> float:
-    a, b = leg.waypoints[0], leg.waypoints[-1]
-    (x0, x1), (y0, y1) = mission.frame.to_local([a.lon_deg, b.lon_deg], [a.lat_deg, b.lat_deg])
-    return math.degrees(math.atan2(x1 - x0, y1 - y0)) % 360.0
 
 
 def _front_overlaps(shots: list[Shot], mission: Mission) -> list[float]:
@@ -132,12 +130,11 @@ def _front_overlaps(shots: list[Shot], mission: Mission) -> list[float]:
         mine = [s for s in shots if s.leg.index == leg_index]
         if len(mine) < 2:
             continue
-        azimuth = math.radians(_track_azimuth(mission, mine[0].leg))
-        u = np.array([math.sin(azimuth), math.cos(azimuth)])
+        u, _ = track_axes(track_azimuth_deg(mission, mine[0].leg))
         mine.sort(key=lambda s: float(np.dot(s.xy, u)))
         for a, b in pairwise(mine):
             spacing = float(np.dot(b.xy - a.xy, u))
-            out.append(1.0 - spacing / (0.5 * (a.along_chord_m + b.along_chord_m)))
+            out.append(1.0 - spacing / (0.5 * (a.along_m + b.along_m)))
     return out
 
 
@@ -145,13 +142,12 @@ def _side_overlaps(legs: list[Leg], shots: list[Shot], mission: Mission) -> list
     """1 − strip distance / across-track footprint between neighbouring received strips."""
     if not legs or not shots:
         return []
-    azimuth = math.radians(_track_azimuth(mission, legs[0]))
-    normal = np.array([math.cos(azimuth), -math.sin(azimuth)])  # perpendicular to the first strip
+    _, normal = track_axes(track_azimuth_deg(mission, legs[0]))
     offsets, widths = {}, {}
     for leg_index in {s.leg.index for s in shots}:
         mine = [s for s in shots if s.leg.index == leg_index]
         offsets[leg_index] = float(np.mean([np.dot(s.xy, normal) for s in mine]))
-        widths[leg_index] = float(np.median([s.across_chord_m for s in mine]))
+        widths[leg_index] = float(np.median([s.across_m for s in mine]))
     order = sorted(offsets, key=offsets.get)  # type: ignore[arg-type]
     return [1.0 - abs(offsets[b] - offsets[a]) / (0.5 * (widths[a] + widths[b])) for a, b in pairwise(order)]
 

@@ -49,9 +49,12 @@ JOB_KINDS: dict[str, JobFunction] = {
 class JobRunner:
     """Runs queued jobs in worker threads and records their state and result in the store."""
 
-    def __init__(self, store: Store, workers: int = 1, kinds: dict[str, JobFunction] | None = None) -> None:
+    def __init__(self, store: Store, workers: int = 1, kinds: dict[str, JobFunction] | None = None,
+                 mission_of: Callable[[str], Mission] | None = None) -> None:
         self.store = store
         self.kinds = JOB_KINDS if kinds is None else kinds
+        # the service passes its per-process mission cache; standalone, each job reads mission.json
+        self.mission_of = mission_of or (lambda survey_id: load_mission(store.mission_path(survey_id)))
         self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="ofs-job")
 
     def submit(self, survey_id: str, kind: str, params: dict[str, Any]) -> str:
@@ -65,7 +68,7 @@ class JobRunner:
     def _run(self, job_id: str, survey_id: str, kind: str, params: dict[str, Any]) -> None:
         self.store.set_job(job_id, "running")
         try:
-            ctx = JobContext(survey_id=survey_id, mission=load_mission(self.store.mission_path(survey_id)),
+            ctx = JobContext(survey_id=survey_id, mission=self.mission_of(survey_id),
                              records=received_records(self.store, survey_id), params=params, store=self.store)
             result = self.kinds[kind](ctx)
         except OfsError as exc:

@@ -1,7 +1,8 @@
 """Reacquisition suggestion for coverage gaps, behind one function so the real planner can replace it.
 
-Until ``ofs_mission.reacq`` lands, the suggestion is a small survey of the gap polygons (grown by a
-margin) in just the directions that have gaps, planned by the ordinary survey planner.
+``ofs_mission.reacq.plan_reacquisition`` needs low-quality targets and surface samples, which only a
+quality job yields; for flat coverage gaps the suggestion is a small survey of the gap polygons (grown by
+a margin) in just the directions that have gaps, planned by the ordinary survey planner.
 """
 
 from __future__ import annotations

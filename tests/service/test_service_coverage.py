@@ -34,11 +34,15 @@ def test_full_capture_realises_the_planned_overlaps_without_gaps(mission):
     for d in report["directions"].values():
         assert d["received_images"] == d["planned_images"] and d["covered_fraction"] == 1.0
         assert d["front_overlap"]["median"] >= d["planned_front_overlap"] - 0.005
+        # measured as the planner (and the dry run) measures footprints: obliques realise the plan exactly too
+        assert d["front_overlap"]["min"] == pytest.approx(d["planned_front_overlap"], abs=0.005)
+        assert d["side_overlap"]["min"] == pytest.approx(d["planned_side_overlap"], abs=0.005)
 
 
 def test_missing_photos_and_strips_show_up(mission):
     thin, _ = assess_coverage(mission, placeholder_manifest(mission, keep=thin_every(3)).records)
-    assert thin["directions"]["nadir"]["front_overlap"]["median"] == pytest.approx(1 - 3 * 0.2, abs=0.01)
+    for d in thin["directions"].values():
+        assert d["front_overlap"]["median"] == pytest.approx(1 - 3 * 0.2, abs=0.01)
     nadir_legs = [leg.index for leg in mission.legs if leg.direction == "nadir"]
     missing = set(nadir_legs[2:5])  # three neighbouring strips
     holes, gaps = assess_coverage(mission, placeholder_manifest(mission, keep=drop_legs(missing)).records)
