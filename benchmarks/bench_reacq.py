@@ -34,14 +34,14 @@ def city(nx: int, ny: int, pitch_m: float, rng: np.random.Generator) -> list[Box
     return boxes
 
 
-def regions(samples, n: int, rng: np.random.Generator, chunks: int = 1) -> TargetSet:
+def regions(samples, n: int, rng: np.random.Generator, chunks: int = 1, radius_m: float = 1.0) -> TargetSet:
     """``n`` regions on walls and roofs (90 % walls) spread over ``chunks`` chunks, errors uniform."""
     walls = np.flatnonzero((np.abs(samples.normals[:, 2]) < 0.1) & (samples.points[:, 2] > 1.0))
     roofs = np.flatnonzero((samples.normals[:, 2] > 0.9) & (samples.points[:, 2] > 1.0))
     idx = np.concatenate([rng.choice(walls, int(0.9 * n), replace=False), rng.choice(roofs, n - int(0.9 * n))])
     err = rng.uniform(0.2, 1.0, n)
     regs = tuple(Region(id=int(k), chunk=int(k % chunks), enu_m=vec3(samples.points[i]),
-                        normal=vec3(samples.normals[i]), radius_m=1.0, error=float(e))
+                        normal=vec3(samples.normals[i]), radius_m=radius_m, error=float(e))
                  for k, (i, e) in enumerate(zip(idx, err, strict=True)))
     return TargetSet(origin=DEMO_ORIGIN, regions=regs)
 
@@ -52,6 +52,8 @@ def main() -> None:
     ap.add_argument("--regions", type=int, default=10000)
     ap.add_argument("--grid", type=int, nargs=2, default=(7, 6), metavar=("NX", "NY"), help="buildings")
     ap.add_argument("--samples-per-target", type=int, default=1)
+    ap.add_argument("--radius-m", type=float, default=1.0,
+                    help="region radius; above the 3 m sample spacing, targets get extra surface samples")
     ap.add_argument("--max-images", type=int, default=2500, help="image budget (the CLI default is 150)")
     args = ap.parse_args()
     rng = np.random.default_rng(1)
@@ -62,7 +64,7 @@ def main() -> None:
     surface = box_world_samples(boxes, half, 3.0)
     captures = survey_captures(DEMO_ORIGIN, half, camera, PlanSettings(altitude_m=90, directions=("nadir",),
                                                                        front_overlap=0.7, side_overlap=0.6))
-    targets = regions(surface, args.regions, rng)
+    targets = regions(surface, args.regions, rng, radius_m=args.radius_m)
     cfg = ReacqConfig(samples_per_target=args.samples_per_target, occlusion="splat")
     limits = ReacqLimits(n_targets=args.regions, max_images=args.max_images, max_path_m=1e6, max_time_s=1e6)
     print(f"scene: {len(boxes)} buildings, {len(surface.points):,} surface samples, "

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ofs_mission.fileio import atomic_write_text
 from ofs_mission.geo.camera import load_camera
 from ofs_mission.mission import Home
 from ofs_mission.reacq.build import build_reacq_mission
@@ -27,7 +28,7 @@ from ofs_mission.reacq.config import ReacqConfig, ReacqLimits
 from ofs_mission.reacq.metrics import directional_support, view_direction_coverage
 from ofs_mission.reacq.ordering import order_rows
 from ofs_mission.reacq.plan import PlanState, prepare, select
-from ofs_mission.reacq.support import accept_rows
+from ofs_mission.reacq.support import accept_rows, history_pairs, refresh
 from ofs_mission.reacq.surface import splat_occluder
 from ofs_mission.reacq.synthetic import DEMO_BOXES, DEMO_ORIGIN, Box, box_world_samples, facade_targets, survey_captures
 from ofs_mission.settings import PlanSettings
@@ -98,8 +99,6 @@ def evaluate(state: PlanState, rows: dict[int, list[int]], cfg: ReacqConfig) -> 
     tables = copy.deepcopy(state.tables)
     for t, tt in tables.items():
         tt.hq, tt.hu = (a.copy() for a in state.history_before[t])
-        from ofs_mission.reacq.support import history_pairs, refresh
-
         tt.hs = history_pairs(tt.hq, tt.hu, cfg)
         for ft in tt.families.values():
             refresh(ft, tt, cfg)
@@ -217,7 +216,7 @@ def main() -> None:
               f"gain kept {s['gain_kept']['directional']:.1%}; target met: {s['target_met']}")
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "eval_reacq.json").write_text(json.dumps(results, indent=1) + "\n")
+    atomic_write_text(out / "eval_reacq.json", json.dumps(results, indent=1) + "\n")
     plot(results, out / "eval_reacq.png")
     print(f"wrote {out / 'eval_reacq.json'} and {out / 'eval_reacq.png'}")
 

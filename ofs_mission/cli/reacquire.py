@@ -4,10 +4,15 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import click
 
 from ofs_mission.cli.options import camera_option, json_option, output_dir_option
+
+if TYPE_CHECKING:
+    from ofs_mission.mission import Mission
+    from ofs_mission.reacq.config import ReacqConfig, ReacqLimits
 
 
 @click.command("reacquire")
@@ -54,7 +59,7 @@ def command(targets_file: str, captures_file: str, surface_file: str, camera: st
             click.echo(f"  {key:8s} {path}")
 
 
-def _plan(inputs: tuple, limits, config):  # type: ignore[no-untyped-def]
+def _plan(inputs: tuple, limits: ReacqLimits, config: ReacqConfig) -> tuple[Mission, dict[str, Any]]:
     from rich.progress import Progress, TaskID
 
     from ofs_mission.reacq.plan import plan_reacquisition
@@ -71,7 +76,7 @@ def _plan(inputs: tuple, limits, config):  # type: ignore[no-untyped-def]
         return plan_reacquisition(targets, captures, surface, camera, limits, config, progress=progress)
 
 
-def write_reacq_outputs(mission, report: dict, out_dir: Path) -> dict[str, Path]:  # type: ignore[no-untyped-def]
+def write_reacq_outputs(mission: Mission, report: dict[str, Any], out_dir: Path) -> dict[str, Path]:
     """mission.json, mission.geojson, reacq_report.json and reacq.png; all rendered before any is written."""
     from ofs_mission.fileio import atomic_write_bytes
     from ofs_mission.mission_geojson import mission_to_geojson

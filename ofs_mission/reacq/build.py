@@ -79,15 +79,14 @@ def build_reacq_mission(order: list[tuple[Row, bool]], frame: LocalFrame, home: 
         directions=tuple(dict.fromkeys(p.direction for p in plans)), oblique_pitch_deg=cfg.oblique_pitch_deg,
         reserve=cfg.reserve, capture_mode="interval" if interval_mode else "distance",
     )
+    area_gj, area_m2 = _area(plans, targets_xy, frame)
     summary = MissionSummary(
         image_count=sum(leg.photo_count for leg in legs),
         path_length_m=round(sum(s.path_length_m for s in out), 3),
         flight_time_s=round(sum(s.flight_time_s for s in out), 3), sortie_count=len(out),
-        area_m2=0.0, directions=tuple(_direction_summaries(plans, legs, camera)),
+        area_m2=round(area_m2, 3), directions=tuple(_direction_summaries(plans, legs, camera)),
     )
-    area = _area(plans, targets_xy, frame)
-    summary = MissionSummary(**{**summary.__dict__, "area_m2": round(area[1], 3)})
-    return Mission(home=home, frame=frame, area=area[0], camera=camera, settings=settings, legs=tuple(legs),
+    return Mission(home=home, frame=frame, area=area_gj, camera=camera, settings=settings, legs=tuple(legs),
                    sorties=tuple(out), summary=summary, name="reacquisition")
 
 

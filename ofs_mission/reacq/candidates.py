@@ -49,9 +49,10 @@ class Row:
     def end_xy(self) -> np.ndarray:
         return self.photos_xy[-1]
 
-    @property
-    def length_m(self) -> float:
-        return float(np.linalg.norm(self.end_xy - self.start_xy))
+    def ends_3d(self, rev: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """(first, last) points (x, y, alt) in flown order; ``rev``: flown end → start."""
+        a, b = np.array([*self.start_xy, self.alt_m]), np.array([*self.end_xy, self.alt_m])
+        return (b, a) if rev else (a, b)
 
     @property
     def n_images(self) -> int:

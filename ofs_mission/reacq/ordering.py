@@ -13,16 +13,11 @@ import numpy as np
 from ofs_mission.reacq.candidates import Row
 
 
-def _ends(row: Row) -> tuple[np.ndarray, np.ndarray]:
-    return np.array([*row.start_xy, row.alt_m]), np.array([*row.end_xy, row.alt_m])
-
-
 def transit_length_m(order: list[tuple[Row, bool]], home_xy: np.ndarray) -> float:
     """Transit (not strip) length of home → strips in this order and direction → home."""
     pos, total = np.array([*home_xy, 0.0]), 0.0
     for row, rev in order:
-        a, b = _ends(row)
-        s, e = (b, a) if rev else (a, b)
+        s, e = row.ends_3d(rev)
         total += float(np.linalg.norm(s - pos))
         pos = e
     return total + float(np.linalg.norm(np.array([*home_xy, 0.0]) - pos))
@@ -38,7 +33,7 @@ def order_rows(rows: list[Row], home_xy: np.ndarray, runs: int | None = None,
 
     pts = [np.array([*home_xy, 0.0])]
     for row in rows:
-        pts.extend(_ends(row))
+        pts.extend(row.ends_3d())
     p = np.array(pts)
     dist = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
     big = 10.0 * (dist.max() * len(p) + 1.0)

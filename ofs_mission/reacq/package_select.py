@@ -63,12 +63,6 @@ class Selection:
         return [r for r, _ in self.tour]
 
 
-def _ends(row: Row, rev: bool) -> tuple[np.ndarray, np.ndarray]:
-    a = np.array([*row.start_xy, row.alt_m])
-    b = np.array([*row.end_xy, row.alt_m])
-    return (b, a) if rev else (a, b)
-
-
 def _tour_points(tour: list[tuple[Row, bool]]) -> tuple[np.ndarray, np.ndarray]:
     """(n, 3) start and end points of the tour's rows in flown direction."""
     if not tour:
@@ -89,7 +83,7 @@ def insert_rows(tour: list[tuple[Row, bool]], rows: list[Row], home_xy: np.ndarr
         base = np.linalg.norm(next_start - prev_end, axis=1)
         options = []
         for rev in (False, True):
-            s, e = _ends(row, rev)
+            s, e = row.ends_3d(rev)
             cost = np.linalg.norm(prev_end - s, axis=1) + np.linalg.norm(next_start - e, axis=1) - base
             k = int(np.argmin(cost))
             options.append((float(cost[k]), k, rev))

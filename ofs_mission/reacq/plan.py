@@ -73,26 +73,24 @@ def existing_views(captures: CaptureManifest | None, origin: TargetOrigin) -> Vi
 def task_tables(task: CaptureTask, arr: dict[str, np.ndarray], tree: cKDTree | None, surface: SurfaceSamples,
                 cfg: ReacqConfig) -> TaskTables:
     """Samples of a task: each target's centre plus up to k−1 surface samples on its surface within its radius."""
-    pts, nrm, conf, w, tgt, centre = [], [], [], [], [], []
-    for t in task.targets:
-        p, n = arr["pos"][t], arr["normal"][t]
-        extra = np.zeros(0, int)
-        if tree is not None and cfg.samples_per_target > 1:
-            k = min(cfg.samples_per_target + 4, len(surface.points))
-            d, idx = tree.query(p, k=k)
-            ok = (d > 1e-6) & (d <= arr["radius"][t]) & (surface.normals[idx] @ n >= 0.7)
-            extra = np.atleast_1d(idx)[np.atleast_1d(ok)][: cfg.samples_per_target - 1]
-        group_pts = np.vstack([p[None], surface.points[extra]])
-        pts.append(group_pts)
-        nrm.append(np.vstack([n[None], surface.normals[extra]]))
-        c = len(group_pts)
-        conf.append(np.full(c, arr["confidence"][t]))
-        w.append(np.full(c, arr["error"][t] / c))
-        tgt.append(np.full(c, t))
-        centre.append(np.arange(c) == 0)
+    t = task.targets
+    pos, nrm = arr["pos"][t], arr["normal"][t]
+    pts, nrms = pos[:, None, :], nrm[:, None, :]  # (n, 1 + k, 3): centre first, then nearest samples
+    mask = np.ones((len(t), 1), bool)
+    if tree is not None and cfg.samples_per_target > 1:
+        k = min(cfg.samples_per_target + 4, len(surface.points))
+        d, idx = (a.reshape(len(t), k) for a in tree.query(pos, k=k))
+        ok = (d > 1e-6) & (d <= arr["radius"][t][:, None])
+        ok &= np.einsum("tkc,tc->tk", surface.normals[idx], nrm) >= 0.7
+        ok &= np.cumsum(ok, axis=1) <= cfg.samples_per_target - 1
+        pts = np.concatenate([pts, surface.points[idx]], axis=1)
+        nrms = np.concatenate([nrms, surface.normals[idx]], axis=1)
+        mask = np.hstack([mask, ok])
+    count = mask.sum(axis=1)
+    centre = np.broadcast_to(np.arange(mask.shape[1]) == 0, mask.shape)[mask]
     e = np.zeros((0,), F)
-    return TaskTables(task.index, np.vstack(pts), np.vstack(nrm), np.concatenate(conf), np.concatenate(w),
-                      np.concatenate(tgt), np.concatenate(centre), e, e, e)
+    return TaskTables(task.index, pts[mask], nrms[mask], np.repeat(arr["confidence"][t], count),
+                      np.repeat(arr["error"][t] / count, count), np.repeat(t, count), centre, e, e, e)
 
 
 def _existing_azimuths(tt: TaskTables) -> np.ndarray:
@@ -136,7 +134,7 @@ def prepare(targets: TargetSet, captures: CaptureManifest | None, surface: Surfa
     model = FlightModel.from_camera(camera)
     return PlanState(len(targets.regions), merged, arr, [r.id for r in chosen], tasks, families, tables, coverage,
                      Selection(np.zeros(2), model, battery_s=camera.flight_time_s * (1.0 - cfg.reserve)),
-                     support_before={t: sample_support(tt, cfg).copy() for t, tt in tables.items()},
+                     support_before={t: sample_support(tt).copy() for t, tt in tables.items()},
                      history_before={t: (tt.hq.copy(), tt.hu.copy()) for t, tt in tables.items()})
 
 

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ofs_mission.mission import Mission
-from ofs_mission.plotting import finish_map_png
+from ofs_mission.plotting import finish_map_png, plot_home
 from ofs_mission.reacq.config import ReacqConfig, ReacqLimits
 from ofs_mission.reacq.grouping import DIRECTION_BINS
 from ofs_mission.reacq.metrics import directional_support
@@ -33,7 +33,7 @@ def support_summary(state: PlanState, cfg: ReacqConfig) -> dict[str, Any]:
     for t, tt in state.tables.items():
         w_all.append(tt.w)
         before.append(state.support_before[t])
-        after.append(sample_support(tt, cfg))
+        after.append(sample_support(tt))
         if directional:
             hq0, hu0 = state.history_before[t]
             args = (cfg.stereo_min_deg, cfg.stereo_max_deg, cfg.kernel_sigma_deg)
@@ -57,10 +57,10 @@ def _coverage_groups(state: PlanState) -> list[dict[str, Any]]:
     return rows
 
 
-def _targets(state: PlanState, cfg: ReacqConfig) -> list[dict[str, Any]]:
+def _targets(state: PlanState) -> list[dict[str, Any]]:
     out = []
     for t, tt in state.tables.items():
-        cs, after = state.coverage[t], sample_support(tt, cfg)
+        cs, after = state.coverage[t], sample_support(tt)
         covered = cs.covered()
         for p in np.flatnonzero(tt.centre):
             k = int(tt.target[p])
@@ -99,7 +99,7 @@ def build_report(state: PlanState, mission: Mission, limits: ReacqLimits, cfg: R
         "support": support_summary(state, cfg),
         "tasks": [{"index": t.index, "kind": t.kind, "targets": int(len(t.targets)), "extent_m": _r(t.extent_m, 2)}
                   for t in state.tasks],
-        "targets": _targets(state, cfg),
+        "targets": _targets(state),
     }
 
 
@@ -136,7 +136,7 @@ def render_reacq_png(mission: Mission, report: dict[str, Any], title: str = "") 
         r = np.array([*route, home])
         ax.plot(r[:, 0], r[:, 1], ls="--", color="#777", lw=0.8, zorder=1,
                 label="transit" if sortie.index == 0 else None)
-    ax.scatter([home[0]], [home[1]], marker="*", s=250, color="gold", edgecolor="black", zorder=6, label="home")
+    plot_home(ax, mission)
     s = mission.summary
     return finish_map_png(fig, ax, title or f"reacquisition: {len(mission.legs)} strips, {s.image_count} images, "
                                             f"{s.path_length_m:.0f} m, {s.flight_time_s / 60:.1f} min")

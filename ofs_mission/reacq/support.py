@@ -34,7 +34,6 @@ class FamilyTable:
     m_pair: np.ndarray  # (R, R, K, m): best pair support of (row r, photo k) with any photo of row r2
     bh: np.ndarray = field(default_factory=lambda: np.zeros(0, F))  # (R, K, m) best pair with H
     e: np.ndarray = field(default_factory=lambda: np.zeros(0, F))  # (R, K, m) existing nearby support
-    n_img: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # (R,)
     seen: np.ndarray = field(init=False)  # samples any photo of the family sees
 
     def __post_init__(self) -> None:
@@ -112,8 +111,7 @@ def build_family_table(fam: Family, tt: TaskTables, tan_w: float, tan_h: float, 
     q, u = view_quality(views, tt.pts, tt.normals, tt.conf, cfg.standoff_m, cfg.max_range_m, occluder)
     q = strip_rule(q.reshape(r_n, k_n, -1) * valid[:, :, None], cfg.min_view_quality, cfg.min_new_positions)
     u = u.reshape(r_n, k_n, -1, 3).astype(F)
-    ft = FamilyTable(fam.index, q, u, row_pair_max(q, u, cfg.stereo_min_deg, cfg.stereo_max_deg),
-                     n_img=np.array([r.n_images for r in fam.rows]))
+    ft = FamilyTable(fam.index, q, u, row_pair_max(q, u, cfg.stereo_min_deg, cfg.stereo_max_deg))
     refresh(ft, tt, cfg)
     return ft
 
@@ -179,7 +177,7 @@ def accept_rows(tt: TaskTables, ft: FamilyTable, rows: list[int], cfg: ReacqConf
         refresh(other, tt, cfg, touched)
 
 
-def sample_support(tt: TaskTables, cfg: ReacqConfig) -> np.ndarray:
+def sample_support(tt: TaskTables) -> np.ndarray:
     """(m,): the best pair support each sample has in H."""
     return tt.hs.max(axis=1) if tt.hs.shape[1] else np.zeros(len(tt.pts), F)
 
@@ -193,9 +191,7 @@ def init_history(tt: TaskTables, existing: Views | None, cfg: ReacqConfig, occlu
     reach = cfg.max_range_m
     lo, hi = tt.pts.min(axis=0) - reach, tt.pts.max(axis=0) + reach
     near = np.flatnonzero(np.all((existing.pos >= lo) & (existing.pos <= hi), axis=1))
-    sub = Views(existing.pos[near], existing.fwd[near], existing.right[near], existing.up[near],
-                existing.tan_half_w[near], existing.tan_half_h[near])
-    q, u = view_quality(sub, tt.pts, tt.normals, tt.conf, cfg.standoff_m, reach, occluder)
+    q, u = view_quality(existing.subset(near), tt.pts, tt.normals, tt.conf, cfg.standoff_m, reach, occluder)
     q = np.where(q >= cfg.min_view_quality, q, 0.0)
     n = min(cfg.max_existing_views, len(near))
     top = np.argsort(-q, axis=0)[:n].T if len(near) else np.zeros((m, 0), int)  # (m, n)

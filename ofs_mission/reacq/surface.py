@@ -17,6 +17,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ofs_mission.errors import ReacquisitionError
+from ofs_mission.fileio import atomic_write_bytes
 
 
 @dataclass(frozen=True)
@@ -53,24 +54,19 @@ def load_surface(path: str | Path) -> SurfaceSamples:
 
 
 def write_surface(samples: SurfaceSamples, path: str | Path) -> None:
-    """Write samples as a binary PLY with normals (temp file + rename)."""
-    import os
+    """Write samples as a binary PLY with normals (open3d renders it, ``atomic_write_bytes`` writes it)."""
     import tempfile
 
     import open3d as o3d
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(samples.points))
     pcd.normals = o3d.utility.Vector3dVector(samples.normals)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".ply")
-    os.close(fd)
-    try:
-        if not o3d.io.write_point_cloud(tmp, pcd, write_ascii=False):  # type: ignore[arg-type]
+    with tempfile.TemporaryDirectory(prefix="ofs-ply-") as tmp:
+        scratch = Path(tmp) / "surface.ply"  # open3d only writes to a path
+        if not o3d.io.write_point_cloud(str(scratch), pcd, write_ascii=False):  # type: ignore[arg-type]
             raise ReacquisitionError(f"{path}: open3d could not write the point cloud")
-        os.replace(tmp, path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
+        atomic_write_bytes(path, scratch.read_bytes())
 
 
 class RayOccluder:

@@ -9,12 +9,14 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ofs_mission.errors import TargetsFormatError
+from ofs_mission.fileio import atomic_write_text, read_json
 from ofs_mission.geo.frame import LocalFrame
 
 SCHEMA = "ofs.targets/1"
@@ -121,16 +123,20 @@ def region_arrays(regions: tuple[Region, ...] | list[Region]) -> dict[str, np.nd
 
 def save_targets(targets: TargetSet, path: str | Path) -> None:
     """Write the targets JSON atomically."""
-    from ofs_mission.fileio import atomic_write_text
-
     atomic_write_text(Path(path), json.dumps(targets.to_dict(), indent=1) + "\n")
 
 
 def load_targets(path: str | Path) -> TargetSet:
     """Read and validate a targets file; errors are one readable line."""
-    from ofs_mission.fileio import read_json
-
     return TargetSet.from_dict(read_json(Path(path), TargetsFormatError, "targets file"))
+
+
+@lru_cache(maxsize=1)
+def _validator() -> Any:
+    """The schema validator, built once per process (``from_dict`` runs on every load)."""
+    import jsonschema
+
+    return jsonschema.Draft202012Validator(json.loads(SCHEMA_PATH.read_text(encoding="utf-8")))
 
 
 def _validate(data: Any) -> None:
@@ -139,8 +145,7 @@ def _validate(data: Any) -> None:
     if not isinstance(data, dict) or data.get("schema") != SCHEMA:
         found = data.get("schema") if isinstance(data, dict) else type(data).__name__
         raise TargetsFormatError(f"not an {SCHEMA} targets file (schema: {found!r})")
-    schema = json.loads(SCHEMA_PATH.read_text(encoding="utf-8"))
-    error = jsonschema.exceptions.best_match(jsonschema.Draft202012Validator(schema).iter_errors(data))
+    error = jsonschema.exceptions.best_match(_validator().iter_errors(data))
     if error is not None:
         where = "/".join(str(p) for p in error.absolute_path) or "top level"
         raise TargetsFormatError(f"malformed {SCHEMA} file at {where}: {error.message}")

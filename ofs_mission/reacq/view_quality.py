@@ -48,6 +48,11 @@ class Views:
     def __len__(self) -> int:
         return len(self.pos)
 
+    def subset(self, idx: np.ndarray) -> Views:
+        """The views at indices ``idx``."""
+        return Views(self.pos[idx], self.fwd[idx], self.right[idx], self.up[idx], self.tan_half_w[idx],
+                     self.tan_half_h[idx])
+
 
 def fov_score(views: Views, pts: np.ndarray) -> np.ndarray:
     """(V, P): 1 well inside the image, ramping to 0 at its border; 0 behind the camera."""
@@ -86,11 +91,6 @@ def view_quality(views: Views, pts: np.ndarray, normals: np.ndarray, confidence:
             free = occluder.visible(views.pos[vi], pts[pi])
             q[vi[~free], pi[~free]] = 0.0
     return q, dirs
-
-
-def angle_deg(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Angle between unit vectors along the last axis, in degrees."""
-    return np.degrees(np.arccos(np.clip(np.sum(u * v, axis=-1), -1.0, 1.0)))
 
 
 def angular_response(angle: np.ndarray | float, lo_deg: float = 8.0, hi_deg: float = 60.0) -> np.ndarray:

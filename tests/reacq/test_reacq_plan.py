@@ -64,6 +64,10 @@ def test_reacquisition_mission_exports_unchanged(planned):
     mission, _ = planned
     plan = json.loads(export_mission(mission, "plan", 0))
     assert plan["fileType"] == "Plan"
+    commands = [item.get("command") for item in plan["mission"]["items"]]
+    legs = mission.sortie_legs(0)
+    assert commands.count(2000) == commands.count(2001) == len(legs)  # one capture start/stop per strip
+    assert commands.count(16) >= 2 * len(legs)  # every strip's entry and exit waypoint
 
 
 @pytest.fixture
@@ -79,6 +83,8 @@ def inputs(tmp_path, targets, captures, world):
 def test_surface_ply_round_trip(inputs, world):
     back = load_surface(inputs / "surface_samples.ply")
     assert np.allclose(back.points, world.points) and np.allclose(back.normals, world.normals)
+    assert (inputs / "surface_samples.ply").stat().st_mode & 0o777 == 0o644  # written like every other output
+    assert not [p.name for p in inputs.iterdir() if p.name.startswith(".")]  # no temp file left behind
 
 
 def test_cli_writes_mission_report_and_picture(inputs, capsys):

@@ -40,7 +40,7 @@ def family(tt, rows_deg, q=None):
     qq = np.ones((r_n, k_n, 1), np.float32) if q is None else np.asarray(q, np.float32).reshape(r_n, k_n, 1)
     u = np.array([[horiz(d) for d in row] for row in rows_deg], np.float32).reshape(r_n, k_n, 1, 3)
     qq = strip_rule(qq, CFG.min_view_quality, CFG.min_new_positions)
-    ft = FamilyTable(0, qq, u, row_pair_max(qq, u, 8.0, 60.0), n_img=np.full(r_n, k_n))
+    ft = FamilyTable(0, qq, u, row_pair_max(qq, u, 8.0, 60.0))
     tt.families[0] = ft
     refresh(ft, tt, CFG)
     return ft

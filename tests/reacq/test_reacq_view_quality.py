@@ -33,6 +33,17 @@ def test_gaussian_kernel_35_degrees():
     assert gaussian_kernel(70.0) == pytest.approx(math.exp(-2.0))
 
 
+@pytest.mark.parametrize("heading, pitch", [(0.0, -90.0), (37.0, -45.0), (200.0, -30.0), (290.0, -60.0)])
+def test_views_follow_the_camera_axes_convention(heading, pitch):
+    from ofs_mission.geo.footprint import camera_axes
+
+    v = Views.from_poses(np.zeros((1, 3)), heading, pitch, 0.5, 0.4)
+    fwd, right, up = camera_axes(heading, pitch)
+    assert v.fwd[0] == pytest.approx(fwd, abs=1e-12)
+    assert v.right[0] == pytest.approx(right, abs=1e-12) and v.up[0] == pytest.approx(up, abs=1e-12)
+    assert v.subset(np.array([0])).fwd[0] == pytest.approx(fwd, abs=1e-12)
+
+
 def test_fov_score_centre_edge_and_behind():
     v = Views.from_poses(np.array([[0.0, 0.0, 50.0]]), 0.0, -90.0, 0.5, 0.4)
     pts = np.array([[0, 0, 0], [24.0, 0, 0], [26.0, 0, 0], [0, 0, 60.0], [0, 15.0, 0]], float)
