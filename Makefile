@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 DEMO_OUT := demo-out
 
-.PHONY: demo test system-deps bench lint clean
+.PHONY: demo test system-deps bench lint clean golden mutate
 
 $(STAMP): pyproject.toml Makefile
 	@$(MAKE) --no-print-directory system-deps
@@ -39,9 +39,20 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_service.py
 	$(PY) benchmarks/bench_dryrun.py
 	$(PY) benchmarks/bench_capture.py
+	$(PY) benchmarks/bench_geometry.py --areas 40
+	$(PY) benchmarks/bench_raster.py --reps 3
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
+# Rewrite the adapters' golden files (a missing one fails the tests); review `git diff tests/adapters/golden`.
+golden: $(STAMP)
+	OFS_REGEN_GOLDEN=1 $(VENV)/bin/pytest -q tests/adapters -p no:randomly
+	@git status --short tests/adapters/golden
+
+# Mutation testing of geo/, survey.py, sorties.py and adapters/mavlink/items.py (mutmut, in mutants/; slow).
+mutate: $(STAMP)
+	nice -n 10 $(PY) benchmarks/mutate.py
+
 clean:
-	rm -rf $(VENV) $(DEMO_OUT) *.egg-info
+	rm -rf $(VENV) $(DEMO_OUT) *.egg-info mutants

@@ -30,8 +30,10 @@ def _stem(mission: Mission) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", mission.name).strip("_") or "mission"
 
 
-def _files(mission: Mission, fmt: str, sortie: int | None, firmware: str) -> list[tuple[str, bytes]]:
-    """(file name, bytes) of every file the export needs."""
+def export_files(mission: Mission, fmt: str, sortie: int | None = None, *, firmware: str = "px4",
+                 kmz_photos: str = "points") -> list[tuple[str, bytes]]:
+    """(file name, bytes) of every file the export needs; names number sorties and parts from 1."""
+    _check(fmt)
     stem = _stem(mission)
     if fmt == "dji-json":
         from ofs_mission.adapters.dji.msdk_json import dji_json_bytes
@@ -42,7 +44,7 @@ def _files(mission: Mission, fmt: str, sortie: int | None, firmware: str) -> lis
         if fmt == "kmz":
             from ofs_mission.adapters.dji.wpml import sortie_kmzs
 
-            kmzs = sortie_kmzs(mission, s)
+            kmzs = sortie_kmzs(mission, s, photos=kmz_photos)
             for p, data in enumerate(kmzs):
                 suffix = f"-part{p + 1}of{len(kmzs)}" if len(kmzs) > 1 else ""
                 out.append((f"{stem}-sortie{s + 1}{suffix}.kmz", data))
@@ -54,13 +56,14 @@ def _files(mission: Mission, fmt: str, sortie: int | None, firmware: str) -> lis
     return out
 
 
-def export_mission(mission: Mission, fmt: str, sortie: int | None = None, *, firmware: str = "px4") -> bytes:
+def export_mission(mission: Mission, fmt: str, sortie: int | None = None, *, firmware: str = "px4",
+                   kmz_photos: str = "points") -> bytes:
     """The bytes of ``fmt`` for ``sortie`` (0-based) or all sorties; a ZIP when several files are needed.
 
-    ``firmware`` ("px4" | "ardupilot") matters for the MAVLink formats only.
+    ``firmware`` ("px4" | "ardupilot") matters for the MAVLink formats only; ``kmz_photos`` ("points" |
+    "timed") for the KMZ only (see ``adapters/dji/wpml.py``).
     """
-    _check(fmt)
-    files = _files(mission, fmt, sortie, firmware)
+    files = export_files(mission, fmt, sortie, firmware=firmware, kmz_photos=kmz_photos)
     return files[0][1] if len(files) == 1 else zip_bytes(files)
 
 
@@ -75,7 +78,7 @@ def zip_bytes(files: list[tuple[str, bytes]]) -> bytes:
     return buf.getvalue()
 
 
-def is_bundle(mission: Mission, fmt: str, sortie: int | None) -> bool:
+def is_bundle(mission: Mission, fmt: str, sortie: int | None, *, kmz_photos: str = "points") -> bool:
     """True when ``export_mission`` returns a ZIP of several files."""
     _check(fmt)
     if fmt == "dji-json":
@@ -85,15 +88,15 @@ def is_bundle(mission: Mission, fmt: str, sortie: int | None) -> bool:
         return len(indices) > 1
     from ofs_mission.adapters.dji.wpml import part_count
 
-    return sum(part_count(mission, s) for s in indices) > 1
+    return sum(part_count(mission, s, photos=kmz_photos) for s in indices) > 1
 
 
-def default_filename(mission: Mission, fmt: str, sortie: int | None) -> str:
+def default_filename(mission: Mission, fmt: str, sortie: int | None, *, kmz_photos: str = "points") -> str:
     """The file name the CLI and the service suggest, e.g. ``survey-sortie2.plan`` or ``survey-kmz.zip``."""
     _check(fmt)
     stem = _stem(mission)
     which = "" if sortie is None else f"-sortie{sortie + 1}"
-    if is_bundle(mission, fmt, sortie):
+    if is_bundle(mission, fmt, sortie, kmz_photos=kmz_photos):
         return f"{stem}{which}-{fmt}.zip"
     if fmt != "dji-json" and sortie is None:
         which = "-sortie1"

@@ -1,9 +1,12 @@
-"""Reacquisition planner at scale: 10,000 regions and ~1,000 candidate strips, stage by stage.
+"""Reacquisition planner at scale: 10,000 regions on 42 buildings, stage by stage.
 
-Target (issue 6): the whole plan in ≤ 10 s on the project machine (2 shared cores). The script prints
-a table of stage times, counts, and the total as a fraction of the 10 s budget; run it with
+Target (issue 11, carried from milestone 1): the whole plan in ≤ 5 s on the project machine (2 cores).
+The script prints wall-clock and process CPU seconds per stage (on a shared, loaded machine the CPU
+time is the steadier number; it also counts open3d's worker threads) and the total as a fraction of
+the budget. The paper's candidate sets give ~600 candidate strips here; ``--extra-families`` adds the
+optional normal-facing and gap families (~1,000 strips, the milestone-1 workload).
 
-    .venv/bin/python benchmarks/bench_reacq.py [--regions 10000] [--grid 7 6] [--max-images 2500]
+    .venv/bin/python benchmarks/bench_reacq.py [--regions 10000] [--grid 7 6] [--max-images 2500] [--extra-families]
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from ofs_mission.reacq.synthetic import DEMO_ORIGIN, Box, box_world_samples, sur
 from ofs_mission.reacq.targets import Region, TargetSet, vec3
 from ofs_mission.settings import PlanSettings
 
-BUDGET_S = 10.0
+BUDGET_S = 5.0
 
 
 def city(nx: int, ny: int, pitch_m: float, rng: np.random.Generator) -> list[Box]:
@@ -55,6 +58,7 @@ def main() -> None:
     ap.add_argument("--radius-m", type=float, default=1.0,
                     help="region radius; above the 3 m sample spacing, targets get extra surface samples")
     ap.add_argument("--max-images", type=int, default=2500, help="image budget (the CLI default is 150)")
+    ap.add_argument("--extra-families", action="store_true", help="add the optional (non-paper) families")
     args = ap.parse_args()
     rng = np.random.default_rng(1)
     camera = load_camera("mini4pro")
@@ -65,35 +69,38 @@ def main() -> None:
     captures = survey_captures(DEMO_ORIGIN, half, camera, PlanSettings(altitude_m=90, directions=("nadir",),
                                                                        front_overlap=0.7, side_overlap=0.6))
     targets = regions(surface, args.regions, rng, radius_m=args.radius_m)
-    cfg = ReacqConfig(samples_per_target=args.samples_per_target, occlusion="splat")
+    cfg = ReacqConfig(samples_per_target=args.samples_per_target, occlusion="splat",
+                      extra_families=args.extra_families)
     limits = ReacqLimits(n_targets=args.regions, max_images=args.max_images, max_path_m=1e6, max_time_s=1e6)
     print(f"scene: {len(boxes)} buildings, {len(surface.points):,} surface samples, "
           f"{len(captures.records):,} initial captures, {len(targets.regions):,} regions")
     from ofs_mission.reacq.ordering import order_rows
     from ofs_mission.reacq.surface import splat_occluder
 
-    times = {}
-    t = time.perf_counter()
-    occ = splat_occluder(surface)
-    times["occluder (splat BVH)"] = time.perf_counter() - t
-    t = time.perf_counter()
-    state = prepare(targets, captures, surface, camera, limits, cfg, occ, interval_mode=True)
-    times["merge, group, candidates, view tables"] = time.perf_counter() - t
-    t = time.perf_counter()
-    select(state, limits, cfg)
-    times["coverage + support greedy"] = time.perf_counter() - t
-    t = time.perf_counter()
-    order = order_rows(state.selection.all_rows(), np.zeros(2), initial=state.selection.tour)
-    times["TSP order (elkai)"] = time.perf_counter() - t
+    times: dict[str, tuple[float, float]] = {}
+
+    def timed(name: str, fn):  # type: ignore[no-untyped-def]
+        w, c = time.perf_counter(), time.process_time()
+        out = fn()
+        times[name] = (time.perf_counter() - w, time.process_time() - c)
+        return out
+
+    occ = timed("occluder (splat BVH)", lambda: splat_occluder(surface))
+    state = timed("merge, group, candidates, view tables",
+                  lambda: prepare(targets, captures, surface, camera, limits, cfg, occ, interval_mode=True))
+    timed("coverage + support greedy", lambda: select(state, limits, cfg))
+    order = timed("TSP order (elkai)",
+                  lambda: order_rows(state.selection.all_rows(), np.zeros(2), initial=state.selection.tour))
     n_strips = sum(len(f.rows) for f in state.families)
-    total = sum(times.values())
+    wall, cpu = (sum(t[k] for t in times.values()) for k in (0, 1))
     print(f"targets {len(state.target_ids):,} · tasks {len(state.tasks)} · families {len(state.families)} · "
           f"candidate strips {n_strips:,} · accepted packages {len(state.selection.log)} · "
           f"selected strips {len(order)} · images {state.selection.images:,}")
-    print(f"{'stage':42s} {'s':>7s} {'share':>6s}")
-    for k, v in times.items():
-        print(f"{k:42s} {v:7.2f} {v / total:6.1%}")
-    print(f"{'total':42s} {total:7.2f}  = {total / BUDGET_S:.2f} × the {BUDGET_S:.0f} s budget")
+    print(f"{'stage':42s} {'wall s':>7s} {'cpu s':>7s} {'share':>6s}")
+    for k, (w, c) in times.items():
+        print(f"{k:42s} {w:7.2f} {c:7.2f} {c / cpu:6.1%}")
+    print(f"{'total':42s} {wall:7.2f} {cpu:7.2f}  = {wall / BUDGET_S:.2f} (wall) / {cpu / BUDGET_S:.2f} (cpu) × the "
+          f"{BUDGET_S:.0f} s budget")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """Upload benchmark: a 1,000-item mission to MAVSDK's MissionRawServer over loopback UDP, clean and
 through a relay that drops 10 % (and duplicates/reorders 3 %) of packets. Prints seconds (upload plus
-read-back, after the first heartbeat) and retransmissions; the issue's target is ≤ 5 s with loss.
+read-back, after the first heartbeat), retransmissions (messages sent again) and their ratio to the
+packets the relay dropped; the target is ≤ 2.5 s with 10 % loss and retransmissions ≤ 1.2 × drops.
 
     .venv/bin/python benchmarks/bench_upload.py [--items 1000] [--repeats 3]
 """
@@ -75,14 +76,17 @@ def main() -> None:
         rows.append((backend, loss, [r[0] for r in runs], [r[1] for r in runs], [r[2] for r in runs]))
     clean = statistics.median(rows[0][2])
     table = Table(title=f"Verified upload of {args.items} items over loopback UDP (median of {args.repeats})")
-    for col in ("backend", "loss", "seconds", "worst s", "× clean", "retransmissions", "dropped pkts"):
+    for col in ("backend", "loss", "seconds", "worst s", "× clean", "retransmissions", "dropped pkts",
+                "resent / dropped"):
         table.add_column(col, justify="right")
     for backend, loss, secs, resent, dropped in rows:
         med = statistics.median(secs)
+        ratio = f"{sum(resent) / sum(dropped):.2f}" if sum(dropped) else "-"
         table.add_row(backend, f"{loss:.0%}", f"{med:.2f}", f"{max(secs):.2f}", f"{med / clean:.1f}",
-                      f"{statistics.median(resent):.0f}", f"{statistics.median(dropped):.0f}")
+                      f"{statistics.median(resent):.0f}", f"{statistics.median(dropped):.0f}", ratio)
     Console().print(table)
-    print("mavsdk retransmissions are not reported by MAVSDK (0 shown); target: ≤ 5 s with 10 % loss")
+    print("mavsdk retransmissions are not reported by MAVSDK (0 shown); "
+          "target: ≤ 2.5 s with 10 % loss, retransmissions ≤ 1.2 × dropped")
 
 
 if __name__ == "__main__":

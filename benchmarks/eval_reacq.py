@@ -1,14 +1,29 @@
-"""Evaluate the reacquisition planner against a five-direction local scan and a nearest-view baseline.
+"""Independent evaluation of the reacquisition planner at equal image counts (issue 17, item 4).
 
-On seeded synthetic box cities (initial five-direction oblique survey at 80 m, wall targets), every
-method flies strips from the *same* candidate set and is scored by the same measures on the same
-target samples: images, planned path length and flight time (same packer and flight model), and the
-target-local stereo support after adding its views to the initial survey — error-weighted best-pair
-support and directional support (``ofs_mission.reacq.metrics``). These are geometric proxies of
-reconstruction quality, not rendered PSNR. Target (issue 6): ≥ 40 % fewer images than the five-direction
-scan for ≥ 90 % of its support.
+Nothing here reuses the planner's objective. On seeded synthetic box cities (initial five-direction
+oblique survey at 80 m, wall targets), each method picks strips from candidate strips of the same
+generator until it has as many images as our plan at that budget; then every method is scored by
+measures the planner never sees:
 
-    .venv/bin/python benchmarks/eval_reacq.py [-o eval_reacq_out]
+* **held-out samples**: a dense grid (0.5 m) on each target's face within its radius, snapped to the
+  scene's triangle mesh — not the planner's 2 m surface samples;
+* **exact visibility**: a view sees a sample when the sample projects inside the full image, lies
+  ≤ ``MAX_RANGE_M`` away, faces the camera within ``MAX_INCIDENCE_DEG`` and the ray hits no triangle of
+  the box mesh first (open3d ``RaycastingScene``); every view — initial survey and new strips — is
+  credited to every sample, whichever target it was planned for;
+* **direction coverage** (headline): the share of a sample's canonical viewing directions (its normal
+  and eight directions 45° from it, those below the horizon dropped) that have a visible view within
+  30°, error-weighted over the samples;
+* **triangulation coverage** (headline): the error-weighted share of samples seen by ≥ 3 views within
+  ``TRIANGULATION_RANGE_M`` (twice the 30 m standoff: reacquisition resolution; the 80 m survey's views
+  are farther) that include a pair whose triangulation angle is ≥ ``MIN_TRIANGULATION_DEG``.
+
+Methods: ``ours`` (paper candidate sets), ``ours+extra`` (optional extra families), ``five-direction``
+(budget-matched local scan: middle rows of every task by decreasing error, then outward), ``nearest-view``
+(per target the strip with the nearest photo that sees it) and ``random`` (a weakened planner: our
+candidates in random order). Geometric measures, not rendered PSNR.
+
+    .venv/bin/python benchmarks/eval_reacq.py [-o eval_reacq_out] [--scenes demo3 city9] [--seeds 0 1]
 """
 
 from __future__ import annotations
@@ -16,29 +31,45 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ofs_mission.fileio import atomic_write_text
-from ofs_mission.geo.camera import load_camera
+from ofs_mission.geo.camera import Camera, load_camera
 from ofs_mission.mission import Home
 from ofs_mission.reacq.build import build_reacq_mission
+from ofs_mission.reacq.candidates import Row
 from ofs_mission.reacq.config import ReacqConfig, ReacqLimits
-from ofs_mission.reacq.metrics import directional_support, view_direction_coverage
 from ofs_mission.reacq.ordering import order_rows
-from ofs_mission.reacq.plan import PlanState, prepare, select
-from ofs_mission.reacq.support import accept_rows, history_pairs, refresh
+from ofs_mission.reacq.plan import PlanState, existing_views, prepare, select
 from ofs_mission.reacq.surface import splat_occluder
-from ofs_mission.reacq.synthetic import DEMO_BOXES, DEMO_ORIGIN, Box, box_world_samples, facade_targets, survey_captures
+from ofs_mission.reacq.synthetic import (
+    DEMO_BOXES,
+    DEMO_ORIGIN,
+    Box,
+    box_mesh,
+    box_world_samples,
+    facade_targets,
+    survey_captures,
+)
+from ofs_mission.reacq.view_quality import Views, camera_tan_halves
 from ofs_mission.settings import PlanSettings
 
-METHODS = ("ours", "five-direction", "five-dir-1row", "nearest-view")
-SCENES = {  # name: (buildings, half size m, targets, image budget)
-    "demo3": (list(DEMO_BOXES), 70.0, 24, 150),
-    "city9": (None, 110.0, 30, 200),
-    "city16": (None, 150.0, 40, 300),
+METHODS = ("ours", "ours+extra", "five-direction", "nearest-view", "random")
+SCENES = {  # name: (buildings or None for a seeded city of n × n, half size m, targets, image budgets)
+    "demo3": (list(DEMO_BOXES), 70.0, 24, (40, 80, 150)),
+    "city9": (3, 110.0, 30, (60, 120, 200)),
+    "city16": (4, 150.0, 40, (80, 160, 300)),
 }
+MAX_RANGE_M = 150.0
+MAX_INCIDENCE_DEG = 75.0
+MIN_TRIANGULATION_DEG = 15.0
+TRIANGULATION_RANGE_M = 60.0
+DIRECTION_WITHIN_DEG = 30.0
+SAMPLE_STEP_M = 0.5
 
 
 def city(n: int, pitch_m: float, seed: int) -> list[Box]:
@@ -53,170 +84,316 @@ def city(n: int, pitch_m: float, seed: int) -> list[Box]:
     return out
 
 
-def method_rows(state: PlanState, method: str, budget: int) -> dict[int, list[int]]:
-    """Rows (per family) each method flies."""
-    if method == "ours":
-        return {f: sorted(r) for f, r in state.selection.rows.items() if r}
-    if method == "five-direction":
-        return {f.index: list(range(len(f.rows))) for f in state.families if f.source == "five"}
-    if method == "five-dir-1row":  # the cheapest five-direction scan: each direction's middle row only
-        return {f.index: [len(f.rows) // 2] for f in state.families if f.source == "five"}
-    return nearest_view_rows(state, budget)
+class MeshScene:
+    """The scene's exact triangles: closest points (to snap samples) and first hits (occlusion)."""
+
+    def __init__(self, boxes: list[Box]) -> None:
+        import open3d as o3d
+
+        verts, tris = box_mesh(boxes)
+        self._scene = o3d.t.geometry.RaycastingScene()
+        self._scene.add_triangles(o3d.core.Tensor(verts.astype(np.float32)), o3d.core.Tensor(tris.astype(np.uint32)))
+        self._o3d = o3d
+
+    def closest(self, pts: np.ndarray) -> np.ndarray:
+        """Closest points on the mesh."""
+        res = self._scene.compute_closest_points(self._o3d.core.Tensor(pts.astype(np.float32)))
+        return res["points"].numpy().astype(float)
+
+    def free(self, origins: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """True where the segment origin → target hits no triangle before the last 5 cm."""
+        vec = targets - origins
+        length = np.linalg.norm(vec, axis=1)
+        rays = np.hstack([origins, vec / np.maximum(length, 1e-9)[:, None]]).astype(np.float32)
+        hit = self._scene.cast_rays(self._o3d.core.Tensor(rays))["t_hit"].numpy()
+        return hit >= length - 0.05
 
 
-def nearest_view_rows(state: PlanState, budget: int) -> dict[int, list[int]]:
-    """Per target by decreasing error: the candidate strip with the photo nearest to it that sees it."""
-    chosen: dict[int, list[int]] = {}
-    images = 0
-    order = np.argsort(-state.targets["error"], kind="stable")
-    for t in order:
-        best = None
-        for fam in state.families:
-            tt = state.tables[fam.task]
-            ft = tt.families[fam.index]
-            hit = np.flatnonzero((tt.target == t) & tt.centre)
-            if len(hit) == 0:
-                continue
-            p = int(hit[0])
-            for j, row in enumerate(fam.rows):
-                if ft.q[j, :, p].max() <= 0:
-                    continue
-                d = float(np.min(np.linalg.norm(np.column_stack(
-                    [row.photos_xy, np.full(row.n_images, row.alt_m)]) - state.targets["pos"][t], axis=1)))
-                if best is None or d < best[0]:
-                    best = (d, fam.index, j, row.n_images)
-        if best is None or best[2] in chosen.get(best[1], []):
+@dataclass(frozen=True)
+class HeldOut:
+    """Dense evaluation samples: points, normals, weights (target error shared), owning target."""
+
+    pts: np.ndarray
+    normals: np.ndarray
+    w: np.ndarray
+    target: np.ndarray
+
+
+def held_out_samples(state: PlanState, radius: np.ndarray, mesh: MeshScene) -> HeldOut:
+    """A 0.5 m grid in each target's tangent plane within its radius, kept where it lies on the mesh."""
+    pos, nrm, err = state.targets["pos"], state.targets["normal"], state.targets["error"]
+    pts, nrms, w, tgt = [], [], [], []
+    for k in range(len(pos)):
+        n = nrm[k]
+        t1 = np.cross(n, [0.0, 0.0, 1.0] if abs(n[2]) < 0.9 else [1.0, 0.0, 0.0])
+        t1 /= np.linalg.norm(t1)
+        t2 = np.cross(n, t1)
+        g = np.arange(-radius[k], radius[k] + 1e-9, SAMPLE_STEP_M)
+        a, b = (x.ravel() for x in np.meshgrid(g, g))
+        inside = a * a + b * b <= radius[k] ** 2
+        cand = pos[k] + a[inside, None] * t1 + b[inside, None] * t2
+        on = (np.linalg.norm(mesh.closest(cand) - cand, axis=1) < 0.02) & (cand[:, 2] > 0.3)
+        cand = cand[on] if on.any() else pos[k][None]
+        pts.append(cand)
+        nrms.append(np.tile(n, (len(cand), 1)))
+        w.append(np.full(len(cand), err[k] / len(cand)))
+        tgt.append(np.full(len(cand), k))
+    return HeldOut(np.vstack(pts), np.vstack(nrms), np.concatenate(w), np.concatenate(tgt))
+
+
+def visibility(views: Views, s: HeldOut, mesh: MeshScene, chunk: int = 400) -> tuple[np.ndarray, ...]:
+    """(V, P) visible, (V, P, 3) unit directions sample → camera and (V, P) distances.
+
+    Visible: inside the full image, within range, facing the camera, no mesh triangle in between.
+    """
+    if len(views) > chunk:
+        parts = [visibility(views.subset(np.arange(a, min(a + chunk, len(views)))), s, mesh, chunk)
+                 for a in range(0, len(views), chunk)]
+        return tuple(np.vstack([p[k] for p in parts]) for k in range(3))
+    vec = views.pos[:, None, :] - s.pts[None, :, :]
+    dist = np.linalg.norm(vec, axis=2)
+    dirs = vec / np.maximum(dist, 1e-9)[..., None]
+    z = -np.einsum("vpc,vc->vp", vec, views.fwd)
+    safe = np.maximum(z, 1e-6)
+    x = np.abs(np.einsum("vpc,vc->vp", vec, views.right)) / safe
+    y = np.abs(np.einsum("vpc,vc->vp", vec, views.up)) / safe
+    ok = (z > 0.5) & (x <= views.tan_half_w[:, None]) & (y <= views.tan_half_h[:, None]) & (dist <= MAX_RANGE_M)
+    ok &= np.einsum("vpc,pc->vp", dirs, s.normals) >= math.cos(math.radians(MAX_INCIDENCE_DEG))
+    vi, pi = np.nonzero(ok)
+    if len(vi):
+        ok[vi, pi] = mesh.free(views.pos[vi], s.pts[pi] + 0.01 * s.normals[pi])
+    return ok, dirs.astype(np.float32), dist.astype(np.float32)
+
+
+def canonical(normal: np.ndarray) -> np.ndarray:
+    """The normal and eight directions 45° from it, without those below −5° elevation."""
+    helper = np.array([0.0, 0.0, 1.0]) if abs(normal[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    t1 = np.cross(normal, helper)
+    t1 /= np.linalg.norm(t1)
+    t2 = np.cross(normal, t1)
+    phi = np.radians(np.arange(0, 360, 45))
+    ring = math.cos(math.pi / 4) * normal + math.sin(math.pi / 4) * (np.cos(phi)[:, None] * t1 +
+                                                                    np.sin(phi)[:, None] * t2)
+    d = np.vstack([normal, ring])
+    return d[d[:, 2] >= -0.09]
+
+
+def measures(vis: np.ndarray, dirs: np.ndarray, dist: np.ndarray, s: HeldOut) -> dict[str, float]:
+    """Error-weighted direction coverage, triangulation coverage and mean view count."""
+    dcov, tri = np.zeros(len(s.pts)), np.zeros(len(s.pts))
+    cos_dir, cos_tri = math.cos(math.radians(DIRECTION_WITHIN_DEG)), math.cos(math.radians(MIN_TRIANGULATION_DEG))
+    for p in range(len(s.pts)):
+        u = dirs[vis[:, p], p]
+        if len(u) == 0:
             continue
-        if images + best[3] > budget:
-            break
-        chosen.setdefault(best[1], []).append(best[2])
-        images += best[3]
-    return chosen
+        dcov[p] = float(((u @ canonical(s.normals[p]).T) >= cos_dir).any(axis=0).mean())
+        near = u[dist[vis[:, p], p] <= TRIANGULATION_RANGE_M]
+        tri[p] = float(len(near) >= 3 and (near @ near.T).min() <= cos_tri)
+    n_views = vis.sum(axis=0)
+    return {"direction_coverage": float(np.average(dcov, weights=s.w)),
+            "triangulation_coverage": float(np.average(tri, weights=s.w)),
+            "views": float(np.average(n_views, weights=s.w))}
 
 
-def evaluate(state: PlanState, rows: dict[int, list[int]], cfg: ReacqConfig) -> dict[str, float]:
-    """Support achieved when the given rows' views are added to the initial survey (fresh H)."""
-    tables = copy.deepcopy(state.tables)
-    for t, tt in tables.items():
-        tt.hq, tt.hu = (a.copy() for a in state.history_before[t])
-        tt.hs = history_pairs(tt.hq, tt.hu, cfg)
-        for ft in tt.families.values():
-            refresh(ft, tt, cfg)
-    fam_task = {f.index: f.task for f in state.families}
-    for f, rr in rows.items():
-        tt = tables[fam_task[f]]
-        accept_rows(tt, tt.families[f], rr, cfg)
-    w = np.concatenate([tt.w for tt in tables.values()])
-    best = np.concatenate([tt.hs.max(axis=1) for tt in tables.values()])
-    args = (cfg.stereo_min_deg, cfg.stereo_max_deg, cfg.kernel_sigma_deg)
-    dsup = np.concatenate([directional_support(tt.hq, tt.hu, tt.normals, *args) for tt in tables.values()])
-    cov = np.concatenate([view_direction_coverage(tt.hq, tt.hu, tt.normals) for tt in tables.values()])
-    return {"best_pair": float(np.average(best, weights=w)), "directional": float(np.average(dsup, weights=w)),
-            "direction_coverage": float(np.average(cov, weights=w))}
+def row_views(rows: list[Row], camera: Camera) -> Views:
+    """Every photo of the strips as views."""
+    tan_w, tan_h = camera_tan_halves(camera.sensor_width_mm, camera.effective_sensor_height_mm, camera.focal_length_mm)
+    pos = np.vstack([np.zeros((0, 3))] + [np.column_stack([r.photos_xy, np.full(r.n_images, r.alt_m)]) for r in rows])
+    head = np.concatenate([np.zeros(0)] + [np.full(r.n_images, r.heading_deg) for r in rows])
+    pitch = np.concatenate([np.zeros(0)] + [np.full(r.n_images, r.pitch_deg) for r in rows])
+    return Views.from_poses(pos, head, pitch, tan_w, tan_h)
 
 
-def flight(state: PlanState, rows: dict[int, list[int]], camera, cfg: ReacqConfig) -> dict[str, float]:  # type: ignore[no-untyped-def]
-    """Images, path and time of the method's strips, ordered by the same TSP and packed into sorties."""
-    flat = [state.families[f].rows[j] for f, rr in rows.items() for j in rr]
-    order = order_rows(flat, np.zeros(2))
-    home = Home(lat_deg=DEMO_ORIGIN.lat_deg, lon_deg=DEMO_ORIGIN.lon_deg, alt_amsl_m=DEMO_ORIGIN.alt_m)
-    m = build_reacq_mission(order, DEMO_ORIGIN.frame(), home, camera, cfg, True, state.targets["pos"][:, :2])
-    s = m.summary
-    return {"images": s.image_count, "strips": len(m.legs), "path_m": s.path_length_m,
-            "time_s": s.flight_time_s, "sorties": s.sortie_count}
-
-
-def run_scene(name: str, seed: int, camera, oblique_pitch_deg: float) -> dict:  # type: ignore[no-untyped-def]
-    """All methods on one seeded scene."""
-    boxes, half, n_targets, budget = SCENES[name]
-    boxes = boxes or city(3 if name == "city9" else 4, 70.0, seed)
-    surface = box_world_samples(boxes, half, 2.0)
-    captures = survey_captures(DEMO_ORIGIN, half + 10, camera, PlanSettings(altitude_m=80, front_overlap=0.7,
-                                                                            side_overlap=0.6))
-    targets = facade_targets(surface, n_targets, DEMO_ORIGIN, seed=seed)
-    cfg = ReacqConfig(max_history_views=1000, oblique_pitch_deg=oblique_pitch_deg)
-    limits = ReacqLimits(n_targets=n_targets, max_images=budget, max_path_m=5000, max_time_s=3000)
-    state = prepare(targets, captures, surface, camera, limits, cfg, splat_occluder(surface), interval_mode=True)
-    initial = evaluate(state, {}, cfg)
-    select(state, limits, cfg)
-    out = {"scene": name, "seed": seed, "initial_captures": len(captures.records), "targets": n_targets,
-           "initial": initial, "methods": {}}
-    ours_images = state.selection.images
-    for method in METHODS:
-        rows = method_rows(state, method, ours_images)
-        out["methods"][method] = {**flight(state, rows, camera, cfg), **evaluate(state, rows, cfg)}
+def fill(pool: list[Row], budget: int) -> list[Row]:
+    """Strips of the pool in order, each taken when it still fits the image budget."""
+    out, n = [], 0
+    for r in pool:
+        if n + r.n_images <= budget:
+            out.append(r)
+            n += r.n_images
     return out
 
 
-def summarise(res: dict) -> dict:
-    """Ratios of ours to the five-direction scan (images saved, support kept, gain kept)."""
-    o, f, i = res["methods"]["ours"], res["methods"]["five-direction"], res["initial"]
-    kept = {k: o[k] / f[k] for k in ("best_pair", "directional", "direction_coverage")}
-    gain = {k: (o[k] - i[k]) / max(f[k] - i[k], 1e-9) for k in ("best_pair", "directional")}
-    fewer = 1.0 - o["images"] / f["images"]
-    return {"fewer_images": fewer, "support_kept": kept, "gain_kept": gain,
-            "target_met": fewer >= 0.4 and min(kept["best_pair"], kept["directional"]) >= 0.9}
+def ours_rows(base: PlanState, budget: int, cfg: ReacqConfig, n_targets: int) -> list[Row]:
+    """The planner's strips at an image budget (selection on a fresh copy of the prepared state)."""
+    state = copy.deepcopy(base)
+    limits = ReacqLimits(n_targets=n_targets, max_images=budget, max_path_m=1e5, max_time_s=1e5)
+    select(state, limits, cfg)
+    return state.selection.all_rows()
+
+
+def five_direction_rows(five: PlanState, budget: int) -> list[Row]:
+    """Local five-direction scans, tasks by decreasing error: every middle row first, then outward."""
+    err = five.targets["error"]
+    order = sorted(five.tasks, key=lambda t: -float(err[t.targets].max()))
+    by_task = {t.index: [f for f in five.families if f.task == t.index] for t in order}
+    pool: list[Row] = []
+    for ring in range(max((len(f.rows) for f in five.families), default=0)):
+        for t in order:
+            for f in by_task[t.index]:
+                mid = len(f.rows) // 2
+                for j in sorted({mid - ring, mid + ring}):
+                    if 0 <= j < len(f.rows) and abs(j - mid) == ring:
+                        pool.append(f.rows[j])
+    return fill(pool, budget)
+
+
+def nearest_view_rows(five: PlanState, budget: int, camera: Camera, mesh: MeshScene) -> list[Row]:
+    """Per target by decreasing error, the candidate strip with the nearest photo that sees its centre."""
+    pos, err = five.targets["pos"], five.targets["error"]
+    rows = [r for f in five.families for r in f.rows]
+    centres = HeldOut(pos, five.targets["normal"], np.ones(len(pos)), np.arange(len(pos)))
+    vis = visibility(row_views(rows, camera), centres, mesh)[0]
+    start = np.cumsum([0] + [r.n_images for r in rows])
+    chosen: list[int] = []
+    for t in np.argsort(-err, kind="stable"):
+        best = None
+        for k, r in enumerate(rows):
+            seen = vis[start[k]:start[k + 1], t]
+            if seen.sum() >= 3:
+                d = float(np.min(np.linalg.norm(np.column_stack([r.photos_xy, np.full(r.n_images, r.alt_m)])[seen]
+                                                - pos[t], axis=1)))
+                best = (d, k) if best is None or d < best[0] else best
+        if best is not None and best[1] not in chosen:
+            chosen.append(best[1])
+    return fill([rows[k] for k in chosen], budget)
+
+
+def random_rows(base: PlanState, budget: int, seed: int) -> list[Row]:
+    """The weakened planner: our candidate strips in random order."""
+    rows = [r for f in base.families for r in f.rows]
+    return fill([rows[i] for i in np.random.default_rng(seed).permutation(len(rows))], budget)
+
+
+def flight(rows: list[Row], state: PlanState, camera: Camera, cfg: ReacqConfig) -> dict[str, float]:
+    """Images and planned path of the strips, TSP-ordered and packed like the planner's."""
+    if not rows:
+        return {"images": 0, "strips": 0, "path_m": 0.0}
+    home = Home(lat_deg=DEMO_ORIGIN.lat_deg, lon_deg=DEMO_ORIGIN.lon_deg, alt_amsl_m=DEMO_ORIGIN.alt_m)
+    m = build_reacq_mission(order_rows(rows, np.zeros(2)), DEMO_ORIGIN.frame(), home, camera, cfg, True,
+                            state.targets["pos"][:, :2])
+    return {"images": m.summary.image_count, "strips": len(m.legs), "path_m": round(m.summary.path_length_m, 1)}
+
+
+def run_scene(name: str, seed: int, camera: Camera, budgets: tuple[int, ...] | None = None,
+              methods: tuple[str, ...] = METHODS) -> dict:
+    """Every method at every budget on one seeded scene."""
+    spec, half, n_targets, default_budgets = SCENES[name]
+    boxes = spec if isinstance(spec, list) else city(spec, 70.0, seed)
+    surface = box_world_samples(boxes, half, 2.0)
+    captures = survey_captures(DEMO_ORIGIN, half + 10, camera,
+                               PlanSettings(altitude_m=80, front_overlap=0.7, side_overlap=0.6))
+    targets = facade_targets(surface, n_targets, DEMO_ORIGIN, seed=seed)
+    mesh, occ = MeshScene(boxes), splat_occluder(surface)
+    limits = ReacqLimits(n_targets=n_targets, max_images=max(default_budgets), max_path_m=1e5, max_time_s=1e5)
+    cfgs = {"ours": ReacqConfig(), "ours+extra": ReacqConfig(extra_families=True)}
+    bases = {k: prepare(targets, captures, surface, camera, limits, c, occ, interval_mode=True)
+             for k, c in cfgs.items() if k in methods}
+    five = prepare(targets, captures, surface, camera, limits, cfgs["ours"], occ, interval_mode=True, five_only=True)
+    radius = np.array([2.0] * len(five.targets["pos"]))
+    samples = held_out_samples(five, radius, mesh)
+    initial = existing_views(captures, DEMO_ORIGIN)
+    vis0, dirs0, dist0 = visibility(initial, samples, mesh)
+    out = {"scene": name, "seed": seed, "initial_captures": len(captures.records), "targets": n_targets,
+           "held_out_samples": len(samples.pts), "initial": measures(vis0, dirs0, dist0, samples), "budgets": []}
+    for budget in budgets or default_budgets:
+        picked = {"ours": ours_rows(bases["ours"], budget, cfgs["ours"], n_targets)}
+        equal = sum(r.n_images for r in picked["ours"])  # every other method gets exactly our image count
+        for m in methods:
+            if m == "ours+extra":
+                picked[m] = fill(ours_rows(bases[m], equal, cfgs[m], n_targets), equal)
+            elif m == "five-direction":
+                picked[m] = five_direction_rows(five, equal)
+            elif m == "nearest-view":
+                picked[m] = nearest_view_rows(five, equal, camera, mesh)
+            elif m == "random":
+                picked[m] = random_rows(bases["ours"], equal, seed)
+        row = {"budget": budget, "methods": {}}
+        for m, rows in picked.items():
+            vis, dirs, dist = visibility(row_views(rows, camera), samples, mesh)
+            score = measures(np.vstack([vis0, vis]), np.concatenate([dirs0, dirs]), np.vstack([dist0, dist]), samples)
+            row["methods"][m] = {**flight(rows, five, camera, cfgs["ours"]), **score}
+        out["budgets"].append(row)
+    return out
+
+
+HEAD = ("scene", "budget", "method", "images", "path m", "dir-cov", "tri-cov", "views")
+
+
+def table(results: list[dict]) -> list[str]:
+    """Plain-text table lines."""
+    lines = ["{:10s} {:>6s} {:14s} {:>6s} {:>7s} {:>8s} {:>8s} {:>6s}".format(*HEAD)]
+    for r in results:
+        tag = f"{r['scene']}/s{r['seed']}"
+        i = r["initial"]
+        lines.append(f"{tag:10s} {'':>6s} {'initial':14s} {'':>6s} {'':>7s} {i['direction_coverage']:8.3f} "
+                     f"{i['triangulation_coverage']:8.3f} {i['views']:6.1f}")
+        for b in r["budgets"]:
+            for m, v in b["methods"].items():
+                lines.append(f"{'':10s} {b['budget']:6d} {m:14s} {v['images']:6d} {v['path_m']:7.0f} "
+                             f"{v['direction_coverage']:8.3f} {v['triangulation_coverage']:8.3f} {v['views']:6.1f}")
+    return lines
+
+
+def verdicts(results: list[dict]) -> dict[str, dict[str, int]]:
+    """Per baseline: (scene, budget) cases where ours wins / ties (±0.005) / loses, per headline measure."""
+    out: dict[str, dict[str, int]] = {}
+    for r in results:
+        for b in r["budgets"]:
+            ours = b["methods"]["ours"]
+            for m, v in b["methods"].items():
+                if m == "ours":
+                    continue
+                for key in ("direction_coverage", "triangulation_coverage"):
+                    d = ours[key] - v[key]
+                    tally = out.setdefault(f"{m} {key}", {"wins": 0, "ties": 0, "losses": 0})
+                    tally["wins" if d > 0.005 else "losses" if d < -0.005 else "ties"] += 1
+    return out
 
 
 def plot(results: list[dict], path: Path) -> None:
-    """Bar chart: images and directional support per method and scene."""
+    """Direction and triangulation coverage against images, one column per scene, one line per method."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    methods = METHODS
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), dpi=110)
-    x = np.arange(len(results))
-    for k, m in enumerate(methods):
-        off = 0.2 * (k - 1.5)
-        axes[0].bar(x + off, [r["methods"][m]["images"] for r in results], 0.2, label=m)
-        axes[1].bar(x + off, [r["methods"][m]["directional"] for r in results], 0.2, label=m)
-    axes[1].scatter(x, [r["initial"]["directional"] for r in results], marker="_", s=600, color="black",
-                    label="initial survey", zorder=5)
-    for ax, title in zip(axes, ("images", "directional stereo support (error-weighted)"), strict=True):
-        ax.set_xticks(x, [f"{r['scene']}/s{r['seed']}" for r in results])
-        ax.set_title(title)
-        ax.grid(alpha=0.3, axis="y")
-    axes[1].legend(fontsize=8)
-    fig.savefig(path, bbox_inches="tight")
+    fig, axes = plt.subplots(2, len(results), figsize=(3.2 * len(results), 6), dpi=100, squeeze=False)
+    for col, r in enumerate(results):
+        for row, key in enumerate(("direction_coverage", "triangulation_coverage")):
+            ax = axes[row][col]
+            for m in r["budgets"][0]["methods"]:
+                pts = [(b["methods"][m]["images"], b["methods"][m][key]) for b in r["budgets"]]
+                ax.plot(*zip(*pts, strict=True), marker="o", lw=2.2 if m == "ours" else 1.0, label=m)
+            ax.axhline(r["initial"][key], color="black", ls=":", lw=0.8)
+            ax.set_title(f"{r['scene']}/s{r['seed']}: {key.split('_')[0]}", fontsize=9)
+            ax.set_xlabel("images", fontsize=8)
+            ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
     plt.close(fig)
 
 
 def main() -> None:
-    """Run every scene and seed, print a table, write JSON and PNG."""
+    """Run the scenes and seeds, print the table and the verdicts, write JSON and a PNG."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--output", default="eval_reacq_out")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--scenes", nargs="+", default=list(SCENES))
-    ap.add_argument("--oblique-pitch", type=float, default=-45.0,
-                    help="pitch of the four obliques (five-direction scan and our five-direction candidates)")
     args = ap.parse_args()
     camera = load_camera("mini4pro")
-    results = []
     from tqdm import tqdm
 
-    for name, seed in tqdm([(s, k) for s in args.scenes for k in args.seeds], desc="scenes"):
-        res = run_scene(name, seed, camera, args.oblique_pitch)
-        res["summary"] = summarise(res)
-        results.append(res)
-    head = ("scene", "method", "images", "path m", "time s", "best-pair", "direct.", "dir-cov")
-    print("{:10s} {:15s} {:>6s} {:>7s} {:>7s} {:>9s} {:>8s} {:>8s}".format(*head))
-    for r in results:
-        tag = f"{r['scene']}/s{r['seed']}"
-        print(f"{tag:10s} {'initial':15s} {'':>6s} {'':>7s} {'':>7s} {r['initial']['best_pair']:9.3f} "
-              f"{r['initial']['directional']:8.3f} {r['initial']['direction_coverage']:8.3f}")
-        for m, v in r["methods"].items():
-            print(f"{'':10s} {m:15s} {v['images']:6d} {v['path_m']:7.0f} {v['time_s']:7.0f} {v['best_pair']:9.3f} "
-                  f"{v['directional']:8.3f} {v['direction_coverage']:8.3f}")
-        s = r["summary"]
-        print(f"{'':10s} ours vs five-direction: {s['fewer_images']:.1%} fewer images, support kept "
-              f"{s['support_kept']['best_pair']:.1%} (best pair) / {s['support_kept']['directional']:.1%} "
-              f"(directional) / {s['support_kept']['direction_coverage']:.1%} (direction coverage), "
-              f"gain kept {s['gain_kept']['directional']:.1%}; target met: {s['target_met']}")
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "eval_reacq.json", json.dumps(results, indent=1) + "\n")
+    results = []
+    for name, seed in tqdm([(s, k) for s in args.scenes for k in args.seeds], desc="scenes"):
+        results.append(run_scene(name, seed, camera))
+        atomic_write_text(out / "eval_reacq.json", json.dumps(results, indent=1) + "\n")  # resumable record
+    print("\n".join(table(results)))
+    for k, v in verdicts(results).items():
+        print(f"ours vs {k}: {v['wins']} wins, {v['ties']} ties, {v['losses']} losses")
     plot(results, out / "eval_reacq.png")
     print(f"wrote {out / 'eval_reacq.json'} and {out / 'eval_reacq.png'}")
 

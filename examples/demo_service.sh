@@ -12,7 +12,8 @@ rm -rf "$OUT"
 mkdir -p "$OUT"
 
 echo "== ofs serve --data $OUT/data --port 0"
-"$OFS" serve --data "$OUT/data" --port 0 >"$OUT/serve.log" 2>&1 &
+# the log is private too (umask 077), though ofs serve prints the token itself only to a terminal
+(umask 077; exec "$OFS" serve --data "$OUT/data" --port 0 >"$OUT/serve.log" 2>&1) &
 SERVER=$!
 trap 'kill "$SERVER" 2>/dev/null || true; wait "$SERVER" 2>/dev/null || true' EXIT
 "$PY" - "$OUT/data" <<'EOF'
@@ -58,10 +59,10 @@ EOF
 echo "   survey $SURVEY"
 
 echo "== ofs sim capture: render the mission as the drone would shoot it (160 px wide, noisy GNSS)"
-"$OFS" sim capture "$OUT/mission.json" --scene "$OUT/scene" --width 160 --no-truth-maps -o "$OUT/captures" | tail -n 1
+"$OFS" sim capture "$OUT/mission.json" --scene "$OUT/scene" --width 160 --no-truth-maps --force -o "$OUT/captures" | tail -n 1
 
-echo "== ofs app-sim --sortie 0 --drop 0.1: download the sortie, upload its frames, print the feedback"
-"$OFS" app-sim --server "$URL" --survey "$SURVEY" --captures "$OUT/captures" --sortie 0 --drop 0.1 --backoff 0.05
+echo "== ofs app-sim --sortie 1 --drop 0.1: download the sortie, upload its frames, print the feedback"
+"$OFS" app-sim --server "$URL" --survey "$SURVEY" --captures "$OUT/captures" --sortie 1 --drop 0.1 --backoff 0.05
 
 if command -v chromium >/dev/null; then
   chromium --headless --no-sandbox --disable-gpu --disable-quic --no-first-run --disable-background-networking \

@@ -6,15 +6,18 @@ because a wrong polygon is the commonest way to fly the wrong block.
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from dataclasses import dataclass
+from functools import cached_property
+from itertools import chain
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import shapely
-from shapely.geometry import MultiPolygon, Polygon, mapping, shape
+from shapely.geometry import MultiPolygon, Polygon, shape
 from shapely.validation import explain_validity
 
 from ofs_mission.errors import InvalidAreaError
@@ -23,6 +26,7 @@ from ofs_mission.geo.frame import LocalFrame
 
 DEFAULT_MAX_AREA_KM2 = 5.0
 OUTLIER_DISTANCE_KM = 50.0
+PLANNING_TOLERANCE_M = 0.01  # strips are laid over the area simplified this far (spacings are metres)
 _WGS84_CRS_NAMES = re.compile(r"(CRS84|EPSG:{1,2}4326|EPSG::?4326|WGS ?84)$", re.IGNORECASE)
 
 
@@ -38,14 +42,37 @@ class SurveyArea:
     def area_m2(self) -> float:
         return float(self.polygon_local.area)
 
+    @cached_property
+    def planning_polygon(self) -> Polygon | MultiPolygon:
+        """The local polygon simplified to 1 cm, so planning cost follows the shape, not its vertex count.
+
+        Douglas-Peucker keeps every vertex that stands out by more than the tolerance, so an ordinary
+        polygon comes back unchanged and a densified one plans the same strips as its original. The
+        plain algorithm is 50× faster than the topology-preserving one, which is the fallback when
+        the plain result is not a valid polygon.
+        """
+        simple = shapely.simplify(self.polygon_local, PLANNING_TOLERANCE_M, preserve_topology=False)
+        if simple.is_empty or not simple.is_valid or simple.geom_type != self.polygon_local.geom_type:
+            simple = shapely.simplify(self.polygon_local, PLANNING_TOLERANCE_M, preserve_topology=True)
+        return self.polygon_local if simple.is_empty else simple
+
     @property
     def holes_local(self) -> list[Polygon]:
         """No-fly holes (interior rings) as polygons in the local frame."""
         return [Polygon(ring) for poly in _polygons(self.polygon_local) for ring in poly.interiors]
 
     def to_geojson(self) -> dict[str, Any]:
-        """GeoJSON geometry with JSON-native lists, so it round-trips through a file unchanged."""
-        return json_lists(dict(mapping(self.geometry_wgs84)))
+        """GeoJSON geometry with JSON-native lists, so it round-trips through a file unchanged.
+
+        Rings go through numpy's ``tolist`` (a 200k-vertex area in milliseconds, not a second).
+        """
+        def rings(poly: Polygon) -> list:
+            return [np.asarray(r.coords).tolist() for r in (poly.exterior, *poly.interiors)]
+
+        g = self.geometry_wgs84
+        if isinstance(g, MultiPolygon):
+            return {"type": "MultiPolygon", "coordinates": [rings(p) for p in g.geoms]}
+        return {"type": "Polygon", "coordinates": rings(g)}
 
 
 def load_area(source: str | Path | dict, max_area_km2: float = DEFAULT_MAX_AREA_KM2) -> SurveyArea:
@@ -92,20 +119,73 @@ def _geometry_from_geojson(data: Any) -> Polygon | MultiPolygon:
     coords = data.get("coordinates")
     if not coords or not any(coords):
         raise InvalidAreaError(f"empty geometry: the {kind} has no coordinates")
+    _check_positions(kind, coords)
     try:
-        geometry = shape(data)
-    except (ValueError, TypeError, IndexError, AttributeError) as exc:
-        raise InvalidAreaError(f"malformed {kind} coordinates ({exc})") from None
+        geometry = _from_arrays(kind, coords) or shape(data)
+    except (ValueError, TypeError, IndexError, AttributeError, KeyError) as exc:  # e.g. coordinates as an object
+        raise InvalidAreaError(f"malformed {kind} coordinates ({type(exc).__name__}: {exc})") from None
     if geometry.is_empty:
         raise InvalidAreaError(f"empty geometry: the {kind} has no area")
     return geometry
+
+
+def _from_arrays(kind: str, coords: Any) -> Polygon | MultiPolygon | None:
+    """The geometry built from numpy arrays (a 200k-vertex ring in milliseconds); None to let ``shape`` try."""
+    try:
+        parts = coords if kind == "MultiPolygon" else [coords]
+        polygons = [[np.asarray(r, dtype=float) for r in rings] for rings in parts]
+        if not all(r.ndim == 2 and r.shape[1] in (2, 3) and len(r) >= 4 for rings in polygons for r in rings):
+            return None
+        polys = [Polygon(rings[0], rings[1:]) for rings in polygons if rings]
+    except (ValueError, TypeError):
+        return None
+    return MultiPolygon(polys) if kind == "MultiPolygon" else polys[0]
+
+
+def _check_positions(kind: str, coords: Any) -> None:
+    """Every position is numbers (no strings, no booleans) and every ring is closed.
+
+    shapely would quietly close a ring, so a truncated file would plan a different polygon; and
+    Python reads ``true`` as 1 and numpy reads ``"8.54"`` as a number. Shapes other than nested
+    arrays are left to the GeoJSON parser's own error. (Tuples stand for arrays: Python callers.)
+    """
+    seq = (list, tuple)
+    polygons = coords if kind == "MultiPolygon" else [coords]
+    for p, rings in enumerate(polygons):
+        if not isinstance(rings, seq):
+            return
+        for r, ring in enumerate(rings):
+            if not isinstance(ring, seq):
+                return
+            where = f"{'polygon ' + str(p) + ', ' if kind == 'MultiPolygon' else ''}ring {r}"
+            fast = set(map(type, ring)) <= set(seq) and set(map(type, chain.from_iterable(ring))) <= {int, float}
+            for k, pos in enumerate(() if fast else ring):
+                if not isinstance(pos, seq) or not all(type(v) in (int, float) for v in pos):
+                    if isinstance(pos, seq) and pos and all(isinstance(v, seq) for v in pos):
+                        return  # nested one level too deep: the parser names it
+                    raise InvalidAreaError(f"{where}, position {k} is {_short(pos)}: a position must be an array "
+                                           "of numbers [lon, lat] (not strings or booleans)")
+            if len(ring) >= 2 and list(ring[0][:2]) != list(ring[-1][:2]):
+                raise InvalidAreaError(f"{where} is not closed: it starts at {_short(ring[0])} and ends at "
+                                       f"{_short(ring[-1])} (a truncated file?); GeoJSON repeats the first "
+                                       "position at the end")
+
+
+def _short(value: Any) -> str:
+    """``value`` as JSON text, cut to 60 characters."""
+    text = json.dumps(value, default=str)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _check_crs(data: dict) -> None:
     crs = data.get("crs")
     if not crs:
         return
-    name = str((crs.get("properties") or {}).get("name", "")) if isinstance(crs, dict) else str(crs)
+    props = crs.get("properties") if isinstance(crs, dict) else None
+    if isinstance(crs, dict) and props is not None and not isinstance(props, dict):
+        raise InvalidAreaError(f"the GeoJSON 'crs.properties' is {props!r:.60}; it must be an object such as "
+                               '{"name": "urn:ogc:def:crs:OGC:1.3:CRS84"}')
+    name = str(props.get("name", "")) if isinstance(props, dict) else str(crs)
     if not _WGS84_CRS_NAMES.search(name):
         raise InvalidAreaError(
             f"the GeoJSON 'crs' is {name or crs!r}; only WGS84 lon/lat (EPSG:4326 / CRS84) is accepted — "
@@ -130,13 +210,26 @@ def _check_coordinates(geometry: Polygon | MultiPolygon) -> None:
 
 
 def _check_outliers(pts: np.ndarray) -> None:
-    """A vertex tens of km from the rest (a typo, or a 0,0 'null island') is an error, not a huge area."""
+    """A vertex tens of km from the rest (a typo, or a 0,0 'null island') is an error, not a huge area.
+
+    Two look-alikes get their own message: an area across the antimeridian (longitudes near +180
+    and −180 at once) and an area that is country-sized as a whole (not one stray vertex).
+    """
+    lon_span = float(pts[:, 0].max() - pts[:, 0].min())
+    if lon_span > 180.0:
+        raise InvalidAreaError("the area crosses the antimeridian (longitudes on both sides of ±180°): "
+                               "split it into one polygon east and one west of 180°")
     median = np.median(pts, axis=0)
     dlat_km = (pts[:, 1] - median[1]) * 111.32
     dlon_km = (pts[:, 0] - median[0]) * 111.32 * math.cos(math.radians(float(median[1])))
     dist_km = np.hypot(dlat_km, dlon_km)
     worst = int(np.argmax(dist_km))
     if dist_km[worst] > OUTLIER_DISTANCE_KM:
+        rest = np.delete(np.column_stack([dlon_km, dlat_km]), np.flatnonzero(np.all(pts == pts[worst], axis=1)), axis=0)
+        span_km = float(np.hypot(*np.ptp(rest, axis=0))) if len(rest) else 0.0
+        if span_km > OUTLIER_DISTANCE_KM:
+            raise InvalidAreaError(f"the area spans about {span_km:,.0f} km: country-sized, not a survey block "
+                                   "(a survey area is a few km across); draw the block to fly")
         lon, lat = pts[worst]
         raise InvalidAreaError(
             f"vertex {worst} ({lon:.6f}, {lat:.6f}) is {dist_km[worst]:.0f} km from the rest of the area: "

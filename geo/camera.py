@@ -5,13 +5,13 @@ Field names are the JSON names a user's own profile file uses (``--camera my_dro
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
 from ofs_mission.errors import CameraError
+from ofs_mission.fileio import read_json
 
 REQUIRED_FIELDS = (
     "sensor_width_mm",
@@ -54,15 +54,21 @@ class Camera:
 
     def __post_init__(self) -> None:
         for name in ("sensor_width_mm", "sensor_height_mm", "focal_length_mm", "max_speed_m_s",
-                     "flight_time_s", "max_accel_m_s2", "climb_rate_m_s", "descent_rate_m_s"):
+                     "flight_time_s", "max_accel_m_s2", "climb_rate_m_s", "descent_rate_m_s", "battery_wh",
+                     "max_yaw_rate_deg_s"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if not (_is_number(value) and math.isfinite(value) and value > 0):
                 raise CameraError(f"camera {self.name!r}: {name} must be a positive number, got {value!r}")
-        for name in ("image_width_px", "image_height_px"):
+        for name in ("image_width_px", "image_height_px", "max_waypoints"):  # true is not 1 pixel / waypoint
             value = getattr(self, name)
-            if not (isinstance(value, int) and value > 0):
+            if not (isinstance(value, int) and not isinstance(value, bool) and value > 0):
                 raise CameraError(f"camera {self.name!r}: {name} must be a positive integer, got {value!r}")
-        if not (self.min_capture_interval_s >= 0 and math.isfinite(self.min_capture_interval_s)):
+        if not (_is_number(self.hover_power_w) and self.hover_power_w >= 0
+                and math.isfinite(self.hover_power_w)):
+            raise CameraError(f"camera {self.name!r}: hover_power_w must be ≥ 0 (0 = derived), "
+                              f"got {self.hover_power_w!r}")
+        if not (_is_number(self.min_capture_interval_s) and self.min_capture_interval_s >= 0
+                and math.isfinite(self.min_capture_interval_s)):
             raise CameraError(f"camera {self.name!r}: min_capture_interval_s must be ≥ 0")
         if self.gimbal_pitch_min_deg > self.gimbal_pitch_max_deg:
             raise CameraError(f"camera {self.name!r}: gimbal_pitch_min_deg > gimbal_pitch_max_deg")
@@ -120,6 +126,11 @@ class Camera:
             raise CameraError(f"camera profile: {exc}") from None
 
 
+def _is_number(value: Any) -> bool:
+    """An int or float, not a bool (JSON ``true`` would otherwise read as 1)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def load_camera(name_or_path: str | Path) -> Camera:
     """A built-in profile by name (``ofs cameras`` lists them) or a JSON profile file."""
     from ofs_mission.geo.camera_profiles import PROFILES
@@ -129,12 +140,7 @@ def load_camera(name_or_path: str | Path) -> Camera:
         return PROFILES[key]
     path = Path(key)
     if path.suffix.lower() == ".json" or path.exists():
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise CameraError(f"{path}: no such camera profile file") from None
-        except json.JSONDecodeError as exc:
-            raise CameraError(f"{path}: not valid JSON ({exc})") from None
+        data = read_json(path, CameraError, "camera profile file")  # not UTF-8, a directory, ...: one line
         if not isinstance(data, dict):
             raise CameraError(f"{path}: a camera profile must be a JSON object")
         data.setdefault("name", path.stem)

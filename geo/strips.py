@@ -18,6 +18,8 @@ from shapely.geometry import LineString, MultiPoint, MultiPolygon, Polygon
 from ofs_mission.geo.footprint import Footprint
 from ofs_mission.geo.minkowski import minkowski_sum
 
+KEEP_MARGIN_M = 1.0  # a photo is kept while its footprint comes this close to the area
+
 
 @dataclass(frozen=True)
 class StripLayout:
@@ -178,11 +180,24 @@ def layout_strips(
         for seg in segments:
             drone = shapely.transform(seg, lambda xy: xy - centre_offset_xy)
             pieces = _line_parts(drone.difference(no_fly)) if no_fly is not None else [drone]
-            strips += [_strip_with_photos(p, along, layout.photo_spacing_m, no_fly) for p in pieces if p.length > 1e-6]
+            placed = [_strip_with_photos(p, along, layout.photo_spacing_m, no_fly) for p in pieces if p.length > 1e-6]
+            strips += [s for s in (_trim_to_area(s, footprint, area) for s in placed) if s is not None]
         strips.sort(key=lambda s: float(s.start_xy @ along))
         if strips:
             lines.append(strips)
     return lines
+
+
+def _trim_to_area(strip: Strip, footprint: Footprint, area: Polygon | MultiPolygon) -> Strip | None:
+    """The strip without its end photos whose footprint stays more than ``KEEP_MARGIN_M`` off the area (they
+    see no area point, so no point loses a view); None when no photo sees the area."""
+    margin_m = KEEP_MARGIN_M
+    polys = shapely.polygons(footprint.corners_m[None, :, :] + strip.photos_xy[:, None, :])
+    seen = np.flatnonzero(shapely.dwithin(polys, area, margin_m))
+    if not len(seen):
+        return None
+    photos = strip.photos_xy[seen[0]:seen[-1] + 1]
+    return Strip(start_xy=photos[0].copy(), end_xy=photos[-1].copy(), photos_xy=photos)
 
 
 def boustrophedon(lines: list[list[Strip]], start_xy: np.ndarray) -> list[Strip]:

@@ -9,7 +9,6 @@ Altitudes: ``alt_m`` is GPS altitude above mean sea level; ``alt_rel_m`` is heig
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field, fields
 from datetime import UTC, datetime
@@ -19,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ofs_mission.errors import CaptureFormatError
+from ofs_mission.fileio import strict_json_dumps
 from ofs_mission.geo.frame import LocalFrame
 
 SCHEMA = "ofs.captures/1"
@@ -212,7 +212,7 @@ def save_captures(manifest: CaptureManifest, path: str | Path) -> None:
     """Write the manifest JSON atomically (temp file + rename)."""
     from ofs_mission.fileio import atomic_write_text
 
-    atomic_write_text(Path(path), json.dumps(manifest.to_dict(), indent=1) + "\n")
+    atomic_write_text(Path(path), strict_json_dumps(manifest.to_dict(), indent=1) + "\n")
 
 
 def load_captures(path: str | Path) -> CaptureManifest:

@@ -56,6 +56,10 @@ class ReacquisitionError(OfsError, ValueError):
     """Reacquisition inputs or limits that cannot produce a plan (no surface, impossible limits, ...)."""
 
 
+class ReconstructionError(OfsError, ValueError):
+    """Captures or a model that geometry/registration cannot use (no images, no metadata, bad JPEGs, ...)."""
+
+
 class MissionRejectedError(LinkError):
     """The vehicle answered a mission transfer with a MAV_MISSION_RESULT error (NO_SPACE, UNSUPPORTED, ...)."""
 

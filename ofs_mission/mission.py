@@ -7,19 +7,19 @@ split those legs into battery-sized flights. ``Mission.from_dict(m.to_dict()) ==
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from ofs_mission.errors import MissionFormatError
-from ofs_mission.fileio import atomic_write_text, read_json
+from ofs_mission.errors import CameraError, MissionFormatError, PlanningError
+from ofs_mission.fileio import atomic_write_text, read_json, strict_json_dumps
 from ofs_mission.geo.camera import Camera
 from ofs_mission.geo.frame import LocalFrame
+from ofs_mission.mission_validate import HARD_CEILING_M, SCHEMA_PATH, validate_mission_data
 from ofs_mission.settings import PlanSettings
 
 SCHEMA = "ofs.mission/1"
-SCHEMA_PATH = Path(__file__).with_name("schema") / "mission-1.json"
+__all__ = ["SCHEMA", "SCHEMA_PATH", "Mission", "load_mission", "save_mission"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -132,7 +132,8 @@ class Mission:
     def sortie_legs(self, sortie_index: int) -> list[Leg]:
         """The legs of sortie ``sortie_index`` (0-based) in flight order."""
         if not 0 <= sortie_index < len(self.sorties):  # a Python index would accept -1
-            raise MissionFormatError(f"sortie {sortie_index} does not exist (the mission has {len(self.sorties)})")
+            raise MissionFormatError(f"sortie {sortie_index + 1} of {len(self.sorties)} does not exist "
+                                     f"(sorties are numbered 1…{len(self.sorties)})")
         sortie = self.sorties[sortie_index]
         return [self.legs[i] for i in sortie.leg_indices]
 
@@ -152,10 +153,9 @@ class Mission:
         }
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> Mission:
-        if not isinstance(data, dict) or data.get("schema") != SCHEMA:
-            found = data.get("schema") if isinstance(data, dict) else type(data).__name__
-            raise MissionFormatError(f"not an {SCHEMA} mission (schema: {found!r})")
+    def from_dict(cls, data: dict[str, Any], ceiling_m: float = HARD_CEILING_M) -> Mission:
+        """Validate (schema + values, altitudes ≤ ``ceiling_m``) and build; errors name the JSON path."""
+        validate_mission_data(data, ceiling_m)
         known = {"schema", "name", "home", "frame", "area", "camera", "settings", "legs", "sorties", "summary"}
         try:
             summary = data["summary"]
@@ -179,6 +179,9 @@ class Mission:
                 ),
                 extra={k: v for k, v in data.items() if k not in known},
             )
+        except (CameraError, PlanningError) as exc:
+            where = "camera" if isinstance(exc, CameraError) else "settings"
+            raise MissionFormatError(f"{where}: {exc}") from None
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, MissionFormatError):
                 raise
@@ -187,12 +190,12 @@ class Mission:
 
 def save_mission(mission: Mission, path: str | Path) -> None:
     """Write the mission JSON atomically (temp file + rename)."""
-    atomic_write_text(Path(path), json.dumps(mission.to_dict(), indent=1) + "\n")
+    atomic_write_text(Path(path), strict_json_dumps(mission.to_dict(), indent=1) + "\n")
 
 
-def load_mission(path: str | Path) -> Mission:
-    """Read and validate a mission file; errors are one readable line."""
-    return Mission.from_dict(read_json(Path(path), MissionFormatError, "mission file"))
+def load_mission(path: str | Path, ceiling_m: float = HARD_CEILING_M) -> Mission:
+    """Read and validate a mission file (schema, values, altitudes ≤ ``ceiling_m``); errors are one line."""
+    return Mission.from_dict(read_json(Path(path), MissionFormatError, "mission file"), ceiling_m)
 
 
 def _waypoints(items: list[dict]) -> tuple[Waypoint, ...]:

@@ -103,7 +103,7 @@ def build_mission(
 def _detour(frame: LocalFrame, points: list[np.ndarray], settings: PlanSettings, camera: Camera,
             heading: float) -> tuple[Waypoint, ...]:
     """Transit waypoints (no photos) at survey altitude and transit speed."""
-    speed = settings.transit_speed_m_s or camera.max_speed_m_s
+    speed = min(settings.transit_speed_m_s or camera.max_speed_m_s, camera.max_speed_m_s)  # as FlightModel does
     return tuple(to_waypoint(frame, p, settings.altitude_m, speed, heading, settings.nadir_pitch_deg) for p in points)
 
 

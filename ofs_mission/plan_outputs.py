@@ -2,29 +2,37 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from ofs_mission.fileio import atomic_write_bytes
+from ofs_mission.fileio import check_output_dir, staged_directory, strict_json_dumps, write_file_synced
 from ofs_mission.mission import Mission
 from ofs_mission.mission_geojson import mission_to_geojson
 from ofs_mission.mission_plot import render_mission_png
 
+MISSION_FILES = ("mission.png", "mission.geojson", "mission.json")  # mission.json is published last
+
+
+def check_plan_output(out_dir: Path, force: bool = False) -> None:
+    """Before planning: OUTPUT can be written and holds no mission unless ``force`` (``ofs plan --force``)."""
+    check_output_dir(out_dir, MISSION_FILES, force)
+
 
 def write_plan_outputs(mission: Mission, out_dir: Path) -> dict[str, Path]:
-    """mission.json, mission.geojson and mission.png; all rendered before any file is written."""
+    """mission.json, mission.geojson and mission.png, rendered first, written to a staging folder, then renamed.
+
+    The folder appears whole or not at all; JSON is strict (a NaN refuses to be written).
+    """
     payloads = {
-        "mission": ("mission.json", (json.dumps(mission.to_dict(), indent=1) + "\n").encode()),
-        "geojson": ("mission.geojson", json.dumps(mission_to_geojson(mission)).encode()),
+        "mission": ("mission.json", (strict_json_dumps(mission.to_dict(), indent=1) + "\n").encode()),
+        "geojson": ("mission.geojson", strict_json_dumps(mission_to_geojson(mission)).encode()),
         "png": ("mission.png", render_mission_png(mission)),
     }
-    paths = {}
-    for key, (name, data) in payloads.items():
-        paths[key] = out_dir / name
-        atomic_write_bytes(paths[key], data)
-    return paths
+    with staged_directory(out_dir, last=("mission.json",)) as staging:
+        for name, data in payloads.values():
+            write_file_synced(staging / name, data)
+    return {key: out_dir / name for key, (name, _) in payloads.items()}
 
 
 def summary_dict(mission: Mission) -> dict[str, Any]:
@@ -37,7 +45,7 @@ def summary_dict(mission: Mission) -> dict[str, Any]:
         "sortie_count": s.sortie_count,
         "area_m2": s.area_m2,
         "sorties": [
-            {"index": so.index, "legs": len(so.leg_indices), "image_count": so.image_count,
+            {"index": so.index, "number": so.index + 1, "legs": len(so.leg_indices), "image_count": so.image_count,
              "flight_time_s": so.flight_time_s, "battery_fraction": so.battery_fraction}
             for so in mission.sorties
         ],

@@ -8,6 +8,9 @@ from typing import Any
 
 from ofs_mission.errors import PlanningError
 
+MIN_SPEED_M_S = 0.5  # slower legs only drain batteries hovering (and a typo like 1e-6 makes hundreds of sorties)
+DEFAULT_MAX_PHOTOS = 100_000
+DEFAULT_MAX_SORTIES = 200
 COMPASS_AZIMUTHS = {"N": 0.0, "NE": 45.0, "E": 90.0, "SE": 135.0, "S": 180.0, "SW": 225.0, "W": 270.0, "NW": 315.0}
 
 
@@ -34,15 +37,14 @@ class PlanSettings:
             v = getattr(self, name)
             _check(0.0 <= v < 0.98, f"{name.replace('_', ' ')} must be in [0, 0.98), got {v}")
         _check(len(self.directions) > 0, "at least one view direction is needed")
-        for d in self.directions:
-            direction_azimuth(d)
-        _check(len(set(self.directions)) == len(self.directions), "view directions repeat")
+        _check_distinct_directions(self.directions)
         pitch = self.oblique_pitch_deg
         _check(-90.0 <= pitch < 0.0, f"oblique pitch must be in [-90, 0), got {pitch}")
         _check(0.0 <= self.reserve < 0.9, f"reserve must be in [0, 0.9), got {self.reserve}")
         _check(self.keepout_m >= 0, "keep-out buffer must be ≥ 0 m")
         if self.speed_m_s is not None:
-            _check(self.speed_m_s > 0 and math.isfinite(self.speed_m_s), "speed must be > 0 m/s")
+            _check(math.isfinite(self.speed_m_s) and self.speed_m_s >= MIN_SPEED_M_S,
+                   f"speed must be at least {MIN_SPEED_M_S:g} m/s, got {self.speed_m_s:g}")
         _check(self.capture_mode in (None, "distance", "interval"), "capture mode must be distance or interval")
 
     def to_dict(self) -> dict[str, Any]:
@@ -57,6 +59,23 @@ class PlanSettings:
         if "directions" in values:
             values["directions"] = tuple(values["directions"])
         return cls(**values)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlanLimits:
+    """Caps on what one plan may produce, checked on an estimate before the strips are laid out.
+
+    No battery set flies 100k photos or 200 sorties in a day; such a plan is a unit or altitude
+    mistake, and building it costs gigabytes. ``--max-photos`` / ``--max-sorties`` raise the caps.
+    """
+
+    max_photos: int = DEFAULT_MAX_PHOTOS
+    max_sorties: int = DEFAULT_MAX_SORTIES
+
+    def __post_init__(self) -> None:
+        for name in ("max_photos", "max_sorties"):
+            v = getattr(self, name)
+            _check(isinstance(v, int) and not isinstance(v, bool) and v > 0, f"{name} must be a positive integer")
 
 
 def direction_azimuth(direction: str) -> float | None:
@@ -75,6 +94,19 @@ def direction_azimuth(direction: str) -> float | None:
         ) from None
     _check(math.isfinite(value), f"bad azimuth {direction!r}")
     return value % 360.0
+
+
+def _check_distinct_directions(directions: tuple[str, ...]) -> None:
+    """Each direction once: ``N`` and ``0`` (or ``nadir`` and ``NADIR``) would fly the same strips twice."""
+    seen: dict[float | None, str] = {}
+    for d in directions:
+        _check(isinstance(d, str), f"a view direction must be a name or azimuth, got {d!r}")
+        az = direction_azimuth(d)
+        key = None if az is None else round(az, 9)
+        if key in seen:
+            what = "nadir" if key is None else f"azimuth {key:g}°"
+            raise PlanningError(f"view directions {seen[key]!r} and {d!r} are the same ({what}): list each once")
+        seen[key] = d
 
 
 def _check(ok: bool, message: str) -> None:

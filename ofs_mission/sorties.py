@@ -1,8 +1,10 @@
 """Battery split: pack legs, in flight order, into sorties that fit the usable flight time.
 
-Each sortie takes off at home, flies its legs (detouring around no-fly zones), and returns home; it
-records where the next one resumes, which is what makes "assess between battery swaps" possible.
-A leg too long for one battery is split between two photos.
+Greedy packing finds the fewest sorties; balancing then keeps that count and shortens the longest one
+(bisection on a tightened budget), so the last battery is not a stub. Each sortie takes off at home,
+flies its legs (detouring around no-fly zones), and returns home; it records where the next one resumes,
+which is what makes "assess between battery swaps" possible. A leg too long for one battery is split
+between two photos.
 """
 
 from __future__ import annotations
@@ -63,7 +65,7 @@ class _Packer:
     home_xy: np.ndarray
     altitude_m: float
     model: FlightModel
-    router: NoFlyRouter
+    router: NoFlyRouter | _CachedRouter
     budget_s: float
     power: PowerModel | None
     energy_budget_j: float
@@ -109,10 +111,22 @@ class _Packer:
 def pack_sorties(
     legs: list[LegPlan], home_xy: np.ndarray, altitude_m: float, model: FlightModel,
     router: NoFlyRouter, budget_s: float, power: PowerModel | None = None, energy_budget_j: float | None = None,
+    *, balance: bool = True,
 ) -> list[SortiePlan]:
-    """Greedy, order-preserving split of ``legs`` into sorties within ``budget_s`` (and the energy budget)."""
-    packer = _Packer(home_xy, altitude_m, model, router, budget_s, power,
+    """Order-preserving split of ``legs`` into sorties within ``budget_s`` (and the energy budget).
+
+    Greedy packing gives the fewest sorties; with ``balance`` that count is kept and the longest sortie is
+    made as short as greedy packing under a tightened budget allows (no stub battery at the end).
+    """
+    packer = _Packer(home_xy, altitude_m, model, _CachedRouter(router), budget_s, power,
                      energy_budget_j if energy_budget_j is not None else float("inf"))
+    greedy = _greedy(legs, packer)
+    assert greedy is not None
+    return _balance(legs, packer, greedy) if balance and len(greedy) > 1 else greedy
+
+
+def _greedy(legs: list[LegPlan], packer: _Packer, limit: int | None = None) -> list[SortiePlan] | None:
+    """Greedy packing under ``packer``'s budgets; None as soon as it needs more than ``limit`` sorties."""
     queue, sorties = deque(legs), []
     cur, acc = SortiePlan(), Cost()
     while queue:
@@ -121,12 +135,14 @@ def pack_sorties(
             queue.extendleft(reversed(_split(leg)))
             continue
         last = cur.legs[-1] if cur.legs else None
-        cost, detour = packer.leg_cost(last.end_xy if last else home_xy, last.heading_deg if last else None,
+        cost, detour = packer.leg_cost(last.end_xy if last else packer.home_xy, last.heading_deg if last else None,
                                        last.gimbal_pitch_deg if last else None, leg)
         base = acc if cur.legs else packer.climb()
         back, _ = packer.return_cost(leg.end_xy)
         if cur.legs and not packer.fits(base + cost + back):
             sorties.append(_close(cur, packer, acc))
+            if limit is not None and len(sorties) >= limit:
+                return None  # the rest needs at least one more sortie
             cur, acc = SortiePlan(), Cost()
             queue.appendleft(leg)
             continue
@@ -136,6 +152,48 @@ def pack_sorties(
     if cur.legs:
         sorties.append(_close(cur, packer, acc))
     return sorties
+
+
+def battery_load(sorties: list[SortiePlan], budget_s: float, energy_budget_j: float = float("inf")) -> float:
+    """The largest share of the time or energy budget any sortie uses."""
+    return max(max(s.flight_time_s / budget_s, s.energy_j / energy_budget_j) for s in sorties)
+
+
+def _balance(legs: list[LegPlan], packer: _Packer, greedy: list[SortiePlan], steps: int = 12) -> list[SortiePlan]:
+    """Bisect a budget scale in (mean load, greedy's max load]: the smallest that still packs into as many sorties."""
+    n, budgets = len(greedy), (packer.budget_s, packer.energy_budget_j)
+    best, best_load = greedy, battery_load(greedy, *budgets)
+    mean = sum(max(s.flight_time_s / budgets[0], s.energy_j / budgets[1]) for s in greedy) / n
+    lo, hi = 0.9 * mean, best_load
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        tight = replace(packer, budget_s=budgets[0] * mid, energy_budget_j=budgets[1] * mid)
+        try:
+            plan = _greedy(legs, tight, limit=n)
+        except PlanningError:  # a strip too long even split, under this tighter budget
+            plan = None
+        if plan is None:
+            lo = mid
+            continue
+        hi = mid
+        load = battery_load(plan, *budgets)
+        if load < best_load - 1e-9:
+            best, best_load = plan, load
+    return best
+
+
+class _CachedRouter:
+    """``NoFlyRouter.route`` remembered per (start, end): balancing packs the same legs several times."""
+
+    def __init__(self, router: NoFlyRouter) -> None:
+        self.router = router
+        self.memo: dict[bytes, list[np.ndarray]] = {}
+
+    def route(self, a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
+        key = np.concatenate([np.asarray(a, float), np.asarray(b, float)]).tobytes()
+        if key not in self.memo:
+            self.memo[key] = self.router.route(a, b)
+        return self.memo[key]
 
 
 def _close(cur: SortiePlan, packer: _Packer, acc: Cost) -> SortiePlan:

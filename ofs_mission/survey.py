@@ -20,7 +20,7 @@ from ofs_mission.geo.strips import StripLayout, auto_grid_angle, boustrophedon, 
 from ofs_mission.mission import Home, Mission
 from ofs_mission.mission_build import build_mission
 from ofs_mission.power import PowerModel
-from ofs_mission.settings import PlanSettings, direction_azimuth
+from ofs_mission.settings import PlanLimits, PlanSettings, direction_azimuth
 from ofs_mission.sorties import LegPlan, pack_sorties
 
 
@@ -56,14 +56,11 @@ def capture_mode_for(camera: Camera, settings: PlanSettings) -> str:
     return "interval" if camera.sdk.startswith("msdk") else "distance"
 
 
-def plan_direction(
-    area: SurveyArea, camera: Camera, settings: PlanSettings, direction: str, grid_angle_deg: float,
-    no_fly: BaseGeometry | None, start_xy: np.ndarray, interval_mode: bool,
-) -> DirectionPlan:
-    """Footprint → spacings → speed → strips in boustrophedon order starting near ``start_xy``."""
+def direction_geometry(camera: Camera, settings: PlanSettings, direction: str, grid_angle_deg: float,
+                       interval_mode: bool) -> tuple[float, float, Footprint, StripLayout, float, str]:
+    """(look azimuth, pitch, footprint, spacings, speed, speed reason) of one direction: no strips yet."""
     look = direction_azimuth(direction)
-    nadir = look is None
-    pitch = settings.nadir_pitch_deg if nadir else settings.oblique_pitch_deg
+    pitch = settings.nadir_pitch_deg if look is None else settings.oblique_pitch_deg
     look_az = grid_angle_deg if look is None else float(look)
     fp = compute_footprint(camera, settings.altitude_m, pitch, look_az)
     layout = strip_layout(fp, grid_angle_deg, settings.front_overlap, settings.side_overlap)
@@ -73,7 +70,46 @@ def plan_direction(
     if interval_mode:  # DJI timed shots take whole seconds: slow down so v·T stays s_photo
         rounded = layout.photo_spacing_m / math.ceil(layout.photo_spacing_m / speed - 1e-9)
         speed, reason = (rounded, "whole_second_interval") if rounded < speed - 1e-9 else (speed, reason)
-    lines = layout_strips(area.polygon_local, layout, fp, no_fly)
+    return look_az, pitch, fp, layout, speed, reason
+
+
+def estimate_size(area: SurveyArea, camera: Camera, settings: PlanSettings, grid_angle_deg: float,
+                  interval_mode: bool) -> tuple[int, int]:
+    """Lower bounds on (photos, sorties) of the plan, from spacings alone, before any strip is laid out.
+
+    Every direction's strips sweep at least the area itself: photos ≥ area / (strip × photo
+    spacing), and survey time ≥ area / strip spacing / leg speed (transits and margins excluded).
+    On the bundled blocks the plan has 1.2–2× these counts, so a cap refuses only what is surely over.
+    """
+    photos, seconds = 0.0, 0.0
+    for direction in settings.directions:
+        _, _, _, layout, speed, _ = direction_geometry(camera, settings, direction, grid_angle_deg, interval_mode)
+        photos += area.area_m2 / (layout.strip_spacing_m * layout.photo_spacing_m)
+        seconds += area.area_m2 / layout.strip_spacing_m / speed
+    usable_s = camera.flight_time_s * (1.0 - settings.reserve)
+    return math.floor(photos), max(1, math.ceil(seconds / usable_s - 1e-9))
+
+
+def check_limits(photos: int, sorties: int, limits: PlanLimits, estimated: bool) -> None:
+    """``PlanningError`` when the plan's photo or sortie count is over its cap (with the flag that raises it)."""
+    least = "at least " if estimated else ""
+    if photos > limits.max_photos:
+        raise PlanningError(f"the plan would take {least}{photos:,} photos, more than the {limits.max_photos:,} limit: "
+                            "raise the altitude, lower the overlaps or split the area (or pass --max-photos)")
+    if sorties > limits.max_sorties:
+        raise PlanningError(f"the plan needs {least}{sorties:,} sorties, more than the {limits.max_sorties:,} limit: "
+                            "raise the speed or the altitude, or split the area (or pass --max-sorties)")
+
+
+def plan_direction(
+    area: SurveyArea, camera: Camera, settings: PlanSettings, direction: str, grid_angle_deg: float,
+    no_fly: BaseGeometry | None, start_xy: np.ndarray, interval_mode: bool,
+) -> DirectionPlan:
+    """Footprint → spacings → speed → strips in boustrophedon order starting near ``start_xy``."""
+    look_az, pitch, fp, layout, speed, reason = direction_geometry(camera, settings, direction, grid_angle_deg,
+                                                                   interval_mode)
+    nadir = direction_azimuth(direction) is None
+    lines = layout_strips(area.planning_polygon, layout, fp, no_fly)
     strips = boustrophedon(lines, start_xy)
     legs = [
         LegPlan(
@@ -92,15 +128,21 @@ def plan_direction(
 
 
 def plan_survey(
-    area: SurveyArea, camera: Camera, settings: PlanSettings, home: Home | None = None
+    area: SurveyArea, camera: Camera, settings: PlanSettings, home: Home | None = None,
+    limits: PlanLimits | None = None,
 ) -> Mission:
-    """Plan every requested direction over ``area`` and split the result into battery sorties."""
+    """Plan every requested direction over ``area`` and split the result into battery sorties.
+
+    ``limits`` caps photos and sorties: checked on an estimate before the work, and on the result.
+    """
+    limits = limits or PlanLimits()
+    grid = settings.grid_angle_deg if settings.grid_angle_deg is not None else auto_grid_angle(area.planning_polygon)
+    interval_mode = capture_mode_for(camera, settings) == "interval"
+    check_limits(*estimate_size(area, camera, settings, grid, interval_mode), limits, estimated=True)
     home = home or _default_home(area)
     home_xy = np.array(area.frame.to_local(home.lon_deg, home.lat_deg))
-    grid = settings.grid_angle_deg if settings.grid_angle_deg is not None else auto_grid_angle(area.polygon_local)
     zones = _no_fly_zones(area, settings.keepout_m)
     no_fly = shapely.union_all(zones) if zones else None
-    interval_mode = capture_mode_for(camera, settings) == "interval"
     plans, pos = [], home_xy
     for direction in settings.directions:
         plan = plan_direction(area, camera, settings, direction, grid, no_fly, pos, interval_mode)
@@ -113,6 +155,7 @@ def plan_survey(
     all_legs = [leg for p in plans for leg in p.legs]
     sorties = pack_sorties(all_legs, home_xy, settings.altitude_m, model, router, camera.flight_time_s * usable,
                            PowerModel.from_camera(camera), camera.battery_wh * 3600.0 * usable)
+    check_limits(sum(len(leg.photos_xy) for leg in all_legs), len(sorties), limits, estimated=False)
     return build_mission(area, camera, settings, home, plans, sorties, interval_mode)
 
 

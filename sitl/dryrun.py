@@ -69,7 +69,7 @@ def dry_run(mission: Mission, sortie_indices: list[int], out_dir: str | Path, en
     say = progress or (lambda _msg: None)
     flights = []
     for k, i in enumerate(sortie_indices):
-        say(f"sortie {i} ({k + 1} of {len(sortie_indices)}): flying with {engine}")
+        say(f"sortie {i + 1} ({k + 1} of {len(sortie_indices)}): flying with {engine}")
         flights.append(fly_sortie(mission, i, engine, px4_dir, out, speed_factor, progress))
     flights = chain_flights(flights)
     report = build_report(mission, flights, engine)

@@ -1,11 +1,11 @@
 """Realised overlap, capture-position error and path deviation, from the photos a dry run actually took.
 
-Front overlap along a leg is ``1 − gap / L_along`` for each gap between consecutive photos (projected
-on the track), side overlap between adjacent flight lines of one direction is ``1 − gap / L_across``
-with the gap between the lines' mean across-track positions. ``L_along`` and ``L_across`` come from the
-footprint model at the photos' actual height, gimbal pitch and heading, measured exactly as the planner
-measures them (``geo.strips.strip_layout``), so a perfectly flown plan realises exactly the requested
-overlap and every shortfall is the flight's.
+Overlap is measured on real footprint polygons (``geo.footprint.compute_footprint`` at each photo's
+flown position, height, gimbal pitch and heading), not with the planner's spacing rule: front overlap
+along a leg between consecutive photos, side overlap of each photo with the neighbouring flight line's
+swath, both as the shared share of cuts through the optical-axis ground point (``geo.overlap``). A plan
+flown exactly realises the request at nadir and at least the request for obliques; every shortfall is
+the flight's.
 """
 
 from __future__ import annotations
@@ -18,8 +18,9 @@ import numpy as np
 import shapely
 
 from ofs_mission.geo.camera import Camera
-from ofs_mission.geo.footprint import compute_footprint
-from ofs_mission.geo.strips import strip_layout, track_axes
+from ofs_mission.geo.footprint import Footprint, compute_footprint
+from ofs_mission.geo.overlap import GroundShot, cut_interval, front_overlaps, side_overlaps
+from ofs_mission.geo.strips import track_axes
 from ofs_mission.mission import Leg, Mission
 from ofs_mission.sitl.flightlog import Shot, SortieFlight
 
@@ -32,20 +33,20 @@ class DirectionOverlap:
     legs_flown: int
     photos_taken: int
     front_overlap_requested: float
-    front_overlap_min: float | None  # worst gap on any leg; None without two photos on one leg
+    front_overlap_min: float | None  # worst pair on any leg; None without two photos on one leg
     front_overlap_median: float | None
     photo_spacing_max_m: float | None
-    footprint_along_m: float
+    footprint_along_m: float  # median along-track cut through the optical axis
     side_overlap_requested: float
-    side_overlap_min: float | None  # worst gap between adjacent lines; None with fewer than two lines
+    side_overlap_min: float | None  # worst photo against a neighbouring line; None with fewer than two lines
     strip_spacing_max_m: float | None
     footprint_across_m: float
     lines: int
 
 
 def track_azimuth_deg(mission: Mission, leg: Leg) -> float:
-    """Azimuth of the leg's flight line: its direction's grid angle as the planner used it (so footprint
-    extents are measured on the very same axes), else the entry → exit azimuth modulo 180°."""
+    """Azimuth of the leg's flight line: its direction's grid angle as planned, else the entry → exit
+    azimuth modulo 180°."""
     for s in mission.summary.directions:
         if s.direction == leg.direction:
             return s.grid_angle_deg
@@ -56,18 +57,16 @@ def track_azimuth_deg(mission: Mission, leg: Leg) -> float:
     return leg.look_azimuth_deg % 180.0
 
 
-def footprint_extent_m(camera: Camera, alt_m: float, pitch_deg: float, heading_deg: float,
-                       track_deg: float) -> tuple[float, float]:
-    """(along-track, across-track) footprint extent as the planner measures it, for the given attitude."""
-    return _extent(camera, round(alt_m, 1), round(pitch_deg, 1), round(heading_deg % 360.0, 1), track_deg)
+def ground_shot(camera: Camera, xy: np.ndarray, alt_m: float, pitch_deg: float, heading_deg: float) -> GroundShot:
+    """The footprint polygon and optical-axis point of a photo taken at ``xy`` with that attitude."""
+    fp = _footprint(camera, round(max(alt_m, 0.1), 3), round(pitch_deg, 3), round(heading_deg % 360.0, 3))
+    return GroundShot(polygon=shapely.affinity.translate(fp.polygon, float(xy[0]), float(xy[1])),
+                      centre=np.asarray(xy, dtype=float) + fp.centre_m)
 
 
 @lru_cache(maxsize=4096)
-def _extent(camera: Camera, alt_m: float, pitch_deg: float, heading_deg: float,
-            track_deg: float) -> tuple[float, float]:
-    fp = compute_footprint(camera, max(alt_m, 0.1), pitch_deg, heading_deg)
-    layout = strip_layout(fp, track_deg, 0.0, 0.0)
-    return layout.footprint_along_m, layout.footprint_across_m
+def _footprint(camera: Camera, alt_m: float, pitch_deg: float, heading_deg: float) -> Footprint:
+    return compute_footprint(camera, alt_m, pitch_deg, heading_deg)
 
 
 def shots_by_leg(flights: list[SortieFlight]) -> dict[int, list[Shot]]:
@@ -92,63 +91,73 @@ def direction_overlaps(mission: Mission, flights: list[SortieFlight]) -> list[Di
 
 def _direction(mission: Mission, name: str, legs: list[Leg], by_leg: dict[int, list[Shot]]) -> DirectionOverlap:
     cam, settings = mission.camera, mission.settings
-    track = track_azimuth_deg(mission, legs[0])
-    along_u, across_u = track_axes(track)
-    extent = {leg.index: footprint_extent_m(cam, *_median_attitude(by_leg.get(leg.index, []), leg), track)
-              for leg in legs}
+    along_u, across_u = track_axes(track_azimuth_deg(mission, legs[0]))
+    ground = {leg.index: _ground_shots(mission, leg, by_leg.get(leg.index, [])) for leg in legs}
+    cuts = [_cut_lengths(g, along_u, across_u)
+            for leg in legs for g in (ground[leg.index] or [_planned(cam, mission, leg)])]
     gaps: list[float] = []
     fronts: list[float] = []
     for leg in legs:
-        leg_shots = by_leg.get(leg.index, [])
-        if len(leg_shots) >= 2:
-            leg_gaps = list(np.diff(np.sort(np.array([[s.x_m, s.y_m] for s in leg_shots]) @ along_u)))
+        shots = sorted(ground[leg.index], key=lambda g: float(g.centre @ along_u))
+        if len(shots) >= 2:
+            gaps += list(np.diff([g.centre @ along_u for g in shots]))
+            fronts += front_overlaps(shots, along_u)
         elif leg.photo_count >= 2:  # planned with photos but flown without two: the whole leg is a gap
-            leg_gaps = [leg.length_m]
-        else:
-            continue
-        gaps += leg_gaps
-        fronts += [1.0 - g / extent[leg.index][0] for g in leg_gaps]
-    lines = _lines(legs, by_leg, across_u, extent)
-    pairs = list(zip(lines[:-1], lines[1:], strict=True))
-    sides = [1.0 - (b[0] - a[0]) / ((a[1] + b[1]) / 2.0) for a, b in pairs]
-    line_gaps = [b[0] - a[0] for a, b in pairs]
+            gaps.append(leg.length_m)
+            fronts.append(max(0.0, 1.0 - leg.length_m / _cut_lengths(_planned(cam, mission, leg), along_u,
+                                                                      across_u)[0]))  # none, never negative
+    lines = _lines(legs, ground, across_u)
+    sides, line_gaps = [], []
+    for a, b in zip(lines[:-1], lines[1:], strict=True):
+        pair = side_overlaps(a[1], b[1], along_u, across_u) + side_overlaps(b[1], a[1], along_u, across_u)
+        sides += [min(pair)] if pair else []
+        line_gaps.append(b[0] - a[0])
     return DirectionOverlap(
         direction=name, legs_flown=len(legs), photos_taken=sum(len(by_leg.get(leg.index, [])) for leg in legs),
         front_overlap_requested=settings.front_overlap,
         front_overlap_min=round(float(min(fronts)), 6) if fronts else None,
         front_overlap_median=round(float(np.median(fronts)), 6) if fronts else None,
         photo_spacing_max_m=round(float(max(gaps)), 4) if gaps else None,
-        footprint_along_m=round(float(np.median([e[0] for e in extent.values()])), 4),
+        footprint_along_m=round(float(np.median([c[0] for c in cuts])), 4),
         side_overlap_requested=settings.side_overlap,
         side_overlap_min=round(float(min(sides)), 6) if sides else None,
         strip_spacing_max_m=round(float(max(line_gaps)), 4) if line_gaps else None,
-        footprint_across_m=round(float(np.median([e[1] for e in extent.values()])), 4), lines=len(lines),
+        footprint_across_m=round(float(np.median([c[1] for c in cuts])), 4), lines=len(lines),
     )
 
 
-def _median_attitude(shots: list[Shot], leg: Leg) -> tuple[float, float, float]:
-    """Median height, gimbal pitch and (circular) mean heading of a leg's photos; the plan's without photos."""
-    if not shots:
-        w = leg.waypoints[0]
-        return w.alt_rel_m, leg.gimbal_pitch_deg, w.heading_deg
-    heading = math.degrees(np.angle(np.mean(np.exp(1j * np.radians([s.heading_deg for s in shots])))))
-    return (float(np.median([s.alt_m for s in shots])), float(np.median([s.gimbal_pitch_deg for s in shots])),
-            heading % 360.0)
+def _ground_shots(mission: Mission, leg: Leg, shots: list[Shot]) -> list[GroundShot]:
+    return [ground_shot(mission.camera, np.array([s.x_m, s.y_m]), s.alt_m, s.gimbal_pitch_deg, s.heading_deg)
+            for s in shots]
 
 
-def _lines(legs: list[Leg], by_leg: dict[int, list[Shot]], across_u: np.ndarray,
-           extent: dict[int, tuple[float, float]]) -> list[tuple[float, float]]:
-    """(across-track position, across-track footprint extent) of each flown line, in across order; legs on
-    one line (pieces split by a no-fly zone or a sortie boundary) merge."""
-    offsets = sorted((float(np.mean(np.array([[s.x_m, s.y_m] for s in by_leg[leg.index]]) @ across_u)),
-                      extent[leg.index][1]) for leg in legs if by_leg.get(leg.index))
-    groups: list[list[tuple[float, float]]] = []
-    for c, width in offsets:
+def _planned(camera: Camera, mission: Mission, leg: Leg) -> GroundShot:
+    """The footprint the plan expects at the leg's entry (for legs flown without photos)."""
+    w = leg.waypoints[0]
+    return ground_shot(camera, np.array(mission.frame.to_local(w.lon_deg, w.lat_deg)), w.alt_rel_m,
+                       leg.gimbal_pitch_deg, w.heading_deg)
+
+
+def _cut_lengths(g: GroundShot, along: np.ndarray, across: np.ndarray) -> tuple[float, float]:
+    """(along-track, across-track) length of the footprint's cuts through its optical-axis point."""
+    (a0, a1), (c0, c1) = cut_interval(g.polygon, g.centre, along), cut_interval(g.polygon, g.centre, across)
+    return a1 - a0, c1 - c0
+
+
+def _lines(legs: list[Leg], ground: dict[int, list[GroundShot]],
+           across_u: np.ndarray) -> list[tuple[float, list[GroundShot]]]:
+    """(across-track position, photos) of each flown line, in across order; legs on one line (pieces split
+    by a no-fly zone or a sortie boundary) merge."""
+    offsets = sorted(((float(np.mean([g.centre @ across_u for g in ground[leg.index]])), ground[leg.index])
+                      for leg in legs if ground[leg.index]), key=lambda t: t[0])
+    groups: list[list[tuple[float, list[GroundShot]]]] = []
+    for c, shots in offsets:
+        width = _cut_lengths(shots[0], across_u, across_u)[1]
         if groups and c - groups[-1][-1][0] <= 0.1 * width:
-            groups[-1].append((c, width))
+            groups[-1].append((c, shots))
         else:
-            groups.append([(c, width)])
-    return [(float(np.mean([c for c, _ in g])), float(np.mean([w for _, w in g]))) for g in groups]
+            groups.append([(c, shots)])
+    return [(float(np.mean([c for c, _ in g])), [s for _, shots in g for s in shots]) for g in groups]
 
 
 def position_errors_m(mission: Mission, flight: SortieFlight) -> tuple[float | None, float | None, int]:

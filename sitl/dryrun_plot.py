@@ -30,7 +30,7 @@ def render_dryrun_png(mission: Mission, flights: list[SortieFlight], report: Dry
         if flight.rows:
             xy = flown_xyz_m(mission, flight)
             ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.2, alpha=0.85, zorder=3,
-                    label=f"flown, sortie {flight.sortie_index}")
+                    label=f"flown, sortie {flight.sortie_index + 1}")
         taken = np.array([[s.x_m, s.y_m] for s in flight.taken]).reshape(-1, 2)
         missed = np.array([[s.x_m, s.y_m] for s in flight.missed]).reshape(-1, 2)
         ax.scatter(taken[:, 0], taken[:, 1], s=6, color=colour, edgecolor="none", zorder=4)

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ofs_mission.errors import MissionFormatError
+from ofs_mission.fileio import strict_json_dumps
 from ofs_mission.mission import Mission
 from ofs_mission.power import PowerModel
 from ofs_mission.sitl.dryrun_overlap import (
@@ -97,7 +98,8 @@ class DryRunReport:
         return {
             **self.extra, "schema": SCHEMA, "mission": self.mission, "engine": self.engine, "ok": self.ok,
             "power_model": dict(self.power_model),
-            "sorties": [_plain(s) for s in self.sorties], "directions": [_plain(d) for d in self.directions],
+            "sorties": [{**_plain(s), "number": s.index + 1} for s in self.sorties],
+            "directions": [_plain(d) for d in self.directions],
             "missed": [_plain(m) for m in self.missed], "problems": [_plain(p) for p in self.problems],
             "warnings": list(self.warnings),
         }
@@ -112,7 +114,7 @@ class DryRunReport:
         try:
             return cls(
                 mission=data["mission"], engine=data["engine"], power_model=dict(data["power_model"]),
-                sorties=tuple(SortieResult(**s) for s in data["sorties"]),
+                sorties=tuple(SortieResult(**_without_number(s)) for s in data["sorties"]),
                 directions=tuple(DirectionOverlap(**d) for d in data["directions"]),
                 missed=tuple(MissedPhoto(**m) for m in data["missed"]),
                 problems=tuple(Problem(**p) for p in data["problems"]),
@@ -123,11 +125,16 @@ class DryRunReport:
             raise MissionFormatError(f"malformed {SCHEMA} report: {exc}") from None
 
 
+def _without_number(entry: Any) -> Any:
+    """A sortie entry without its ``number`` (= index + 1, written for people, derived on read)."""
+    return {k: v for k, v in entry.items() if k != "number"} if isinstance(entry, dict) else entry
+
+
 def save_report(report: DryRunReport, path: str | Path) -> None:
     """Write ``dryrun.json`` atomically."""
     from ofs_mission.fileio import atomic_write_text
 
-    atomic_write_text(Path(path), json.dumps(report.to_dict(), indent=1) + "\n")
+    atomic_write_text(Path(path), strict_json_dumps(report.to_dict(), indent=1) + "\n")
 
 
 def load_report(path: str | Path) -> DryRunReport:
@@ -162,7 +169,7 @@ def _plan_warnings(s: SortieResult) -> list[str]:
     for flown, planned, unit, digits in ((s.flight_time_flown_s, s.flight_time_planned_s, "s", 0),
                                          (s.battery_used_wh, s.battery_planned_wh, "Wh", 2)):
         if s.completed and planned > 0 and abs(flown / planned - 1.0) > WARN_FRACTION:
-            out.append(f"sortie {s.index}: flew {flown:.{digits}f} {unit}, planned {planned:.{digits}f} {unit}")
+            out.append(f"sortie {s.index + 1}: flew {flown:.{digits}f} {unit}, planned {planned:.{digits}f} {unit}")
     return out
 
 
@@ -198,10 +205,14 @@ def _sortie_problems(mission: Mission, sorties: tuple[SortieResult, ...], flight
     out = []
     cam = mission.camera
     for s, f in zip(sorties, flights, strict=True):
-        n = s.index
+        n = s.index + 1  # people count sorties from 1
         if not s.completed:
             out.append(Problem(kind="incomplete", sortie=s.index,
                                message=f"sortie {n} did not land within the time limit ({'; '.join(f.notes)})"))
+        if s.photos_planned and not s.photos_taken:  # else it would read as "0 missed" and odd overlaps
+            out.append(Problem(kind="no_photos", sortie=s.index, message=(
+                f"sortie {n}: no photo taken of {s.photos_planned} planned: the camera never triggered (check "
+                "that the autopilot executes the mission's trigger commands; PX4 needs DO_SET_CAM_TRIGG_DIST)")))
         if s.photos_missed:
             legs = sorted({m.leg_index for m in f.missed})
             fast = max(mission.legs[i].speed_m_s for i in legs if i >= 0) if any(i >= 0 for i in legs) else 0.0

@@ -150,7 +150,7 @@ def fly_kinematic(mission: Mission, sortie_index: int) -> SortieFlight:
     transit = model.transit_speed_m_s
     home = np.array(frame.to_local(mission.home.lon_deg, mission.home.lat_deg), dtype=float)
     if not legs:
-        raise SitlError(f"sortie {sortie_index} has no legs to fly")
+        raise SitlError(f"sortie {sortie_index + 1} has no legs to fly")
     alt = legs[0].waypoints[0].alt_rel_m
     f = _Flight(mission, model, home, legs[0].waypoints[0].heading_deg, legs[0].gimbal_pitch_deg)
     f.event("takeoff")

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -27,6 +28,7 @@ from ofs_mission.errors import SitlError
 from ofs_mission.flight_time import FlightModel
 from ofs_mission.mission import Mission
 from ofs_mission.sitl.flightlog import SortieFlight
+from ofs_mission.sitl.px4_link import record_tlog, stop_on_sigterm
 from ofs_mission.sitl.px4_telemetry import RECORDED_TYPES, Telemetry, telemetry_to_flight
 
 log = logging.getLogger(__name__)
@@ -36,6 +38,8 @@ PX4_LOCAL_PORTS = (18570, 14580, 14280, 13030)  # what PX4 instance 0 binds: GCS
 PX4_SITL_ENV = "PX4_SITL_DIR"
 MAX_SPEED_FACTOR = 10.0  # 20× fails preflight checks on 2 cores
 MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_MISSION_START = 400, 300
+MAV_RESULT_DENIED, MAV_RESULT_TEMPORARILY_REJECTED = 2, 1
+START_RETRY_S = 15.0  # wall seconds to retry MISSION_START while the navigator validates the upload
 MAV_SYS_STATUS_PREARM_CHECK = 0x10000000
 SETTLE_S = 8.0  # without a pre-arm bit: positions for this long, then try to arm
 ARM_ATTEMPTS = 10  # arming is retried every 2 s while pre-arm checks still fail
@@ -57,7 +61,8 @@ class Px4Options:
 
 
 def find_px4_build(path: str | Path | None = None, env: Mapping[str, str] = os.environ) -> Path:
-    """The PX4 SITL build directory from ``--px4 DIR`` or ``$PX4_SITL_DIR`` (a PX4 tree or its build dir)."""
+    """The PX4 SITL build from ``--px4 DIR`` or ``$PX4_SITL_DIR``: a PX4 tree, its build dir, or a ready
+    bundle (``bin/px4``, ``bin/modules.txt``, ``etc/``, as ``../shared/px4-sitl``)."""
     given = path or env.get(PX4_SITL_ENV)
     if not given:
         raise SitlError(f"no PX4 SITL build given: pass --px4 DIR or set {PX4_SITL_ENV}")
@@ -76,11 +81,15 @@ def px4_parameters(mission: Mission) -> dict[str, str]:
     params = {
         "TRIG_MODE": 4,  # distance-based camera trigger, driven by DO_SET_CAM_TRIGG_DIST in the mission
         "TRIG_INTERFACE": 3,  # MAVLink: CAMERA_TRIGGER messages
-        "MNT_MODE_IN": 4, "MNT_MODE_OUT": 2,  # gimbal manager fed by MAVLink, emulated gimbal device
+        "MNT_MODE_IN": 4, "MNT_MODE_OUT": 0,  # gimbal manager fed by MAVLink; AUX output, which reports
+        # GIMBAL_DEVICE_ATTITUDE_STATUS (MNT_MODE_OUT=2 reports nothing)
+        "MNT_RANGE_PITCH": 180.0,  # ±90°: the default 90 (±45°) clamps a nadir command to −45°
         "MIS_TAKEOFF_ALT": alt, "RTL_RETURN_ALT": alt, "RTL_DESCEND_ALT": alt, "RTL_LAND_DELAY": 0,
         "MPC_XY_VEL_MAX": cam.max_speed_m_s, "MPC_XY_CRUISE": transit,
         "MPC_ACC_HOR": cam.max_accel_m_s2, "MPC_YAWRAUTO_MAX": cam.max_yaw_rate_deg_s,
         "MPC_Z_V_AUTO_UP": cam.climb_rate_m_s, "MPC_Z_V_AUTO_DN": cam.descent_rate_m_s,
+        # the auto climb/descent speeds are clamped by these (defaults 3 / 1.5 m/s)
+        "MPC_Z_VEL_MAX_UP": max(3.0, cam.climb_rate_m_s), "MPC_Z_VEL_MAX_DN": max(1.5, cam.descent_rate_m_s),
         "COM_RCL_EXCEPT": 4, "NAV_DLL_ACT": 0,  # no RC and no GCS link loss action in a dry run
     }
     return {k: f"{v:g}" if isinstance(v, float) else str(v) for k, v in params.items()}
@@ -99,10 +108,38 @@ def px4_environment(mission: Mission, speed_factor: float = 1.0,
     return env
 
 
-def px4_command(build_dir: Path) -> tuple[list[str], Path]:
-    """(argv, working directory): ``bin/px4 -d <build>/etc`` run from ``<build>/rootfs``."""
+def is_bundle(build_dir: Path) -> bool:
+    """True for a read-only ready bundle (``bin/modules.txt`` lists the module links to lay out)."""
+    return (Path(build_dir) / "bin" / "modules.txt").is_file()
+
+
+def px4_command(build_dir: Path, instance_dir: Path | None = None) -> tuple[list[str], Path]:
+    """(argv, working directory): ``bin/px4 -d <build>/etc`` run from ``<build>/rootfs`` for a build tree;
+    for a bundle, from an instance folder laid out under ``instance_dir`` (the bundle stays read-only)."""
     build_dir = Path(build_dir).resolve()
-    return [str(build_dir / "bin" / "px4"), "-d", str(build_dir / "etc")], build_dir / "rootfs"
+    if instance_dir is None or not is_bundle(build_dir):
+        return [str(build_dir / "bin" / "px4"), "-d", str(build_dir / "etc")], build_dir / "rootfs"
+    inst = lay_out_instance(build_dir, Path(instance_dir))
+    return [str(inst / "bin" / "px4"), "-d", str(inst / "etc")], inst
+
+
+def lay_out_instance(bundle: Path, instance_dir: Path) -> Path:
+    """What the bundle's ``start_sitl.sh`` does, without starting PX4: ``bin/px4`` and its module links,
+    ``px4-alias.sh`` and a writable copy of ``etc/`` in ``instance_dir`` (parameters and logs go there)."""
+    inst = Path(instance_dir).resolve()
+    if inst.exists():
+        shutil.rmtree(inst)
+    (inst / "bin").mkdir(parents=True)
+    (inst / "bin" / "px4").symlink_to(bundle / "bin" / "px4")
+    alias = bundle / "bin" / "px4-alias.sh"
+    if alias.is_file():
+        shutil.copy(alias, inst / "bin" / "px4-alias.sh")
+    for name in (bundle / "bin" / "modules.txt").read_text(encoding="utf-8").split():
+        (inst / "bin" / name).symlink_to("px4")
+    shutil.copytree(bundle / "etc", inst / "etc")
+    for path in (inst / "etc").rglob("*"):
+        path.chmod(path.stat().st_mode | 0o200)
+    return inst
 
 
 def busy_udp_ports(ports: tuple[int, ...] = (*PX4_LOCAL_PORTS, GCS_PORT, API_PORT)) -> list[int]:
@@ -138,7 +175,7 @@ class Px4Process:
         if busy:
             raise SitlError(f"UDP port(s) {', '.join(map(str, busy))} are in use: is another PX4 SITL or a "
                             "ground station running? Stop it first")
-        argv, cwd = px4_command(self.options.build_dir)
+        argv, cwd = px4_command(self.options.build_dir, self.log_path.parent / "px4-instance")
         fresh_vehicle(cwd)
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         with open(self.log_path, "wb") as out:
@@ -181,10 +218,10 @@ def fly_px4(mission: Mission, sortie_index: int, options: Px4Options, work_dir: 
 
     say = progress or (lambda _msg: None)
     items = mission_items(mission, sortie_index, firmware="px4")
-    with Px4Process(options, mission, work_dir / f"px4_sortie{sortie_index}.log") as px4:
+    with stop_on_sigterm(), Px4Process(options, mission, work_dir / f"px4_sortie{sortie_index + 1}.log") as px4:
         conn = mavutil.mavlink_connection(f"udpin:0.0.0.0:{API_PORT}", source_system=254, source_component=190)
+        tlog = record_tlog(conn, work_dir / f"telemetry_sortie{sortie_index + 1}.tlog")
         try:
-            conn.setup_logfile(str(work_dir / f"telemetry_sortie{sortie_index}.tlog"))
             say("waiting for PX4 to be ready to arm")
             _wait_ready(conn, px4, options.ready_timeout_s)
             say(f"uploading {len(items)} mission items")
@@ -194,6 +231,7 @@ def fly_px4(mission: Mission, sortie_index: int, options: Px4Options, work_dir: 
             limit_s = options.flight_timeout_factor * mission.sorties[sortie_index].flight_time_s + 120.0
             _record(conn, px4, tel, limit_s / options.speed_factor, say)
         finally:
+            tlog.close()
             conn.close()
     flight = telemetry_to_flight(tel, mission, sortie_index)
     if not tel.landed:
@@ -240,19 +278,28 @@ def _heartbeat(conn: Any) -> None:
         _LAST_HEARTBEAT["at"] = now
 
 
+class CommandRefused(SitlError):
+    """PX4 answered a command with a MAV_RESULT other than accepted / in progress."""
+
+    def __init__(self, command: int, result: int) -> None:
+        super().__init__(f"PX4 refused command {command} (MAV_RESULT {result})")
+        self.command, self.result = command, result
+
+
 def _command(conn: Any, tel: Telemetry, command: int, *params: float) -> None:
-    """COMMAND_LONG and its COMMAND_ACK; a refusal is a SitlError."""
+    """COMMAND_LONG and its COMMAND_ACK (our heartbeats keep flowing meanwhile); a refusal is CommandRefused."""
     p = list(params) + [0.0] * (7 - len(params))
     conn.mav.command_long_send(conn.target_system, conn.target_component, command, 0, *p)
     deadline = time.monotonic() + 5.0
     while time.monotonic() < deadline:
-        m = conn.recv_match(blocking=True, timeout=0.5)
+        _heartbeat(conn)  # at speed 5 PX4 otherwise declares the ground station lost and disarms
+        m = conn.recv_match(blocking=True, timeout=0.2)
         if m is None:
             continue
         tel.add(m)
         if m.get_type() == "COMMAND_ACK" and m.command == command:
             if m.result not in (0, 5):  # MAV_RESULT_ACCEPTED, MAV_RESULT_IN_PROGRESS
-                raise SitlError(f"PX4 refused command {command} (MAV_RESULT {m.result})")
+                raise CommandRefused(command, m.result)
             return
     raise SitlError(f"PX4 did not acknowledge command {command}")
 
@@ -266,8 +313,34 @@ def _arm_and_start(conn: Any, tel: Telemetry) -> None:
         except SitlError:
             if attempt == ARM_ATTEMPTS:
                 raise
-            time.sleep(2.0)
-    _command(conn, tel, MAV_CMD_MISSION_START, 0.0, 0.0)
+            _idle(conn, tel, 2.0)
+    _start_mission(conn, tel)
+
+
+def _start_mission(conn: Any, tel: Telemetry, retry_s: float = START_RETRY_S) -> None:
+    """MISSION_START, retried while PX4 denies it: an accepted upload becomes a valid mission for the
+    navigator only ≈ 0.5 s later (``No valid mission``, MAV_RESULT 2)."""
+    deadline, wait = time.monotonic() + retry_s, 0.25
+    while True:
+        try:
+            _command(conn, tel, MAV_CMD_MISSION_START, 0.0, 0.0)
+            return
+        except CommandRefused as exc:
+            if exc.result not in (MAV_RESULT_DENIED, MAV_RESULT_TEMPORARILY_REJECTED) or time.monotonic() > deadline:
+                raise
+            log.info("mission start refused (MAV_RESULT %d), retrying in %.2f s", exc.result, wait)
+            _idle(conn, tel, wait)
+            wait = min(2.0, wait * 2)
+
+
+def _idle(conn: Any, tel: Telemetry, seconds: float) -> None:
+    """Wait ``seconds`` while still sending heartbeats and reading telemetry."""
+    until = time.monotonic() + seconds
+    while time.monotonic() < until:
+        _heartbeat(conn)
+        m = conn.recv_match(blocking=True, timeout=min(0.2, max(0.01, until - time.monotonic())))
+        if m is not None:
+            tel.add(m)
 
 
 def _record(conn: Any, px4: Px4Process, tel: Telemetry, wall_limit_s: float, say: ProgressFn) -> None:

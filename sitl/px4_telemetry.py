@@ -21,6 +21,7 @@ from ofs_mission.sitl.flightlog import MISSED_PHOTO, PHOTO, LogRow, Shot, Sortie
 
 os.environ.setdefault("MAVLINK20", "1")
 
+MAX_LOST_TRIGGERS = 5  # CAMERA_TRIGGER seq gaps up to this are photos whose message the link lost
 RECORDED_TYPES = (
     "GLOBAL_POSITION_INT", "ATTITUDE", "GIMBAL_DEVICE_ATTITUDE_STATUS", "MOUNT_ORIENTATION", "CAMERA_TRIGGER",
     "CAMERA_IMAGE_CAPTURED", "MISSION_ITEM_REACHED", "EXTENDED_SYS_STATE", "HEARTBEAT", "STATUSTEXT",
@@ -165,14 +166,31 @@ def _gimbal_series(tel: Telemetry) -> tuple[np.ndarray, np.ndarray]:
 
 def _trigger_times(tel: Telemetry) -> list[tuple[float, tuple[float, float, float] | None]]:
     """Boot times of camera triggers (CAMERA_TRIGGER, else CAMERA_IMAGE_CAPTURED with its own position)."""
-    triggers = []
+    stamped = []
     for t, m in tel.of_type("CAMERA_TRIGGER"):
         stamp = m.time_usec / 1e6
-        triggers.append((stamp if 0 < stamp < 1e7 else t, None))  # boot-time µs; a UNIX stamp falls back to arrival
-    if triggers:
-        return sorted(triggers, key=lambda x: x[0])
+        stamped.append((stamp if 0 < stamp < 1e7 else t, int(m.seq)))  # boot-time µs; a UNIX stamp: arrival
+    if stamped:
+        return [(t, None) for t in _fill_lost_triggers(sorted(stamped))]
     return sorted(((m.time_boot_ms / 1000.0, (m.lat / 1e7, m.lon / 1e7, m.relative_alt / 1000.0))
                    for _, m in tel.of_type("CAMERA_IMAGE_CAPTURED")), key=lambda x: x[0])
+
+
+def _fill_lost_triggers(stamped: list[tuple[float, int]], max_gap: int = MAX_LOST_TRIGGERS) -> list[float]:
+    """Trigger times with the shots whose CAMERA_TRIGGER was lost on the link put back: PX4 numbers its
+    triggers (``seq``), so a gap of g between two received ones means g − 1 photos taken evenly between them —
+    when they are as evenly spaced as the strip's other triggers (not across a turn, where times say nothing)."""
+    steps = [b[0] - a[0] for a, b in zip(stamped[:-1], stamped[1:], strict=True) if b[1] == a[1] + 1]
+    typical = float(np.median(steps)) if steps else 0.0
+    times: list[float] = []
+    for k, (t, seq) in enumerate(stamped):
+        if k:
+            t0, s0 = stamped[k - 1]
+            lost = seq - s0 - 1
+            if 0 < lost <= max_gap and (t - t0) / (lost + 1) <= 1.5 * typical:
+                times += [t0 + (t - t0) * (j + 1) / (lost + 1) for j in range(lost)]
+        times.append(t)
+    return times
 
 
 def _shots(tel: Telemetry, track: _Track, mission: Mission, sortie_index: int, t0: float) -> list[Shot]:

@@ -9,7 +9,8 @@ ROOT = Path(__file__).resolve().parents[1]
 LEAVES = {"ofs_mission.errors", "ofs_mission.fileio"}
 MODEL = {"ofs_mission.mission", "ofs_mission.settings", "ofs_mission.captures", "ofs_mission.power",
          "ofs_mission.flight_time", "ofs_mission.sorties", "ofs_mission.mission_build", "ofs_mission.survey",
-         "ofs_mission.mission_geojson", "ofs_mission.mission_plot", "ofs_mission.plotting", "ofs_mission.plan_outputs"}
+         "ofs_mission.mission_geojson", "ofs_mission.mission_plot", "ofs_mission.plotting", "ofs_mission.plan_outputs",
+         "ofs_mission.mission_validate"}
 HIGHER_THAN_MODEL = ("ofs_mission.adapters", "ofs_mission.sitl", "ofs_mission.quality", "ofs_mission.recon",
                      "ofs_mission.reacq", "ofs_mission.service", "ofs_mission.appsim", "ofs_mission.cli")
 RULES = {  # folder → module prefixes it must not import

@@ -16,6 +16,7 @@ from typing import Any
 
 from ofs_mission.adapters.route import RoutePoint, sortie_indices, sortie_route, transit_speed_m_s
 from ofs_mission.errors import MissionFormatError
+from ofs_mission.fileio import strict_json_dumps
 from ofs_mission.mission import Leg, Mission, Waypoint
 
 SCHEMA = "ofs.dji-mission/1"
@@ -45,12 +46,15 @@ def _go_to(w: Waypoint | tuple[float, float], role: str, speed: float, alt: floa
             "alt_rel_m": round(alt, 3), "speed_m_s": round(speed, 3), "heading_deg": round(heading % 360.0, 3)}
 
 
-def _leg_segments(leg: Leg, transit: float, pitch_before: float) -> list[_Segment]:
-    """Entry … exit of one leg: interval shooting between them, or a photo at every planned position."""
+def _leg_segments(leg: Leg, transit: float, pitch_before: float, photo_points: bool = False) -> list[_Segment]:
+    """Entry … exit of one leg: interval shooting between them, or a photo at every planned position.
+
+    ``photo_points`` puts a go-to with a photo at every planned position of interval legs too (DJI Fly KMZ).
+    """
     entry, exit_ = leg.waypoints[0], leg.waypoints[-1]
     pitch = leg.gimbal_pitch_deg
     before = [] if abs(pitch - pitch_before) < 1e-3 else [{"type": "gimbal_pitch", "pitch_deg": round(pitch, 3)}]
-    if leg.capture.mode == "interval":
+    if leg.capture.mode == "interval" and not (photo_points and leg.photos):
         first = _Segment(go_to=_go_to(entry, "entry", transit, entry.alt_rel_m, entry.heading_deg), before=before,
                          after=[{"type": "start_interval_shooting", "interval_s": round(leg.capture.interval_s, 3)}],
                          shooting=leg.capture.interval_s, pitch=pitch)
@@ -67,7 +71,8 @@ def _leg_segments(leg: Leg, transit: float, pitch_before: float) -> list[_Segmen
     return segs
 
 
-def _sortie_segments(mission: Mission, sortie: int) -> list[_Segment]:
+def _sortie_segments(mission: Mission, sortie: int, photo_points: bool = False,
+                     gimbal_every_leg: bool = False) -> list[_Segment]:
     transit = transit_speed_m_s(mission)
     segs: list[_Segment] = []
     pitch = 1e9  # unknown: the first leg always sets the gimbal
@@ -76,7 +81,7 @@ def _sortie_segments(mission: Mission, sortie: int) -> list[_Segment]:
             continue  # emitted with its entry
         if p.role == "entry":
             assert p.leg is not None
-            segs += _leg_segments(p.leg, transit, pitch)
+            segs += _leg_segments(p.leg, transit, 1e9 if gimbal_every_leg else pitch, photo_points)
             pitch = p.leg.gimbal_pitch_deg
         else:
             segs.append(_transit_segment(p, pitch))
@@ -122,9 +127,14 @@ def _mission_actions(segs: list[_Segment], a: int, b: int, first: bool, last: bo
     return actions
 
 
-def sortie_missions(mission: Mission, sortie: int) -> list[list[dict[str, Any]]]:
-    """The action lists of one sortie, one per DJI mission (chunk)."""
-    segs = _sortie_segments(mission, sortie)
+def sortie_missions(mission: Mission, sortie: int, *, photo_points: bool = False,
+                    gimbal_every_leg: bool = False) -> list[list[dict[str, Any]]]:
+    """The action lists of one sortie, one per DJI mission (chunk).
+
+    ``photo_points``: a go-to + photo at every planned photo of interval legs too; ``gimbal_every_leg``:
+    a gimbal pitch at every leg entry, not only where the pitch changes (both for the DJI Fly KMZ).
+    """
+    segs = _sortie_segments(mission, sortie, photo_points, gimbal_every_leg)
     ranges = _cut(segs, mission.camera.max_waypoints)
     alt = mission.settings.altitude_m
     return [_mission_actions(segs, a, b, k == 0, k == len(ranges) - 1, alt) for k, (a, b) in enumerate(ranges)]
@@ -134,10 +144,11 @@ def _sortie_dict(mission: Mission, sortie: int) -> dict[str, Any]:
     s = mission.sorties[sortie]
     chunks = sortie_missions(mission, sortie)
     return {
-        "index": sortie, "leg_indices": list(s.leg_indices), "image_count": s.image_count,
+        "index": sortie, "number": sortie + 1, "leg_indices": list(s.leg_indices),
+        "image_count": s.image_count,
         "flight_time_s": round(s.flight_time_s, 1), "battery_fraction": round(s.battery_fraction, 4),
-        "missions": [{"index": k, "waypoint_count": sum(a["type"] == "go_to" for a in acts), "actions": acts}
-                     for k, acts in enumerate(chunks)],
+        "missions": [{"index": k, "number": k + 1, "waypoint_count": sum(a["type"] == "go_to" for a in acts),
+                      "actions": acts} for k, acts in enumerate(chunks)],
     }
 
 
@@ -168,4 +179,4 @@ def dji_json_bytes(mission: Mission, sortie: int | None = None) -> bytes:
 
     doc = dji_mission_dict(mission, sortie)
     jsonschema.validate(doc, load_schema())
-    return (json.dumps(doc, indent=1) + "\n").encode("utf-8")
+    return (strict_json_dumps(doc, indent=1) + "\n").encode("utf-8")

@@ -25,7 +25,9 @@ NAV_TAKEOFF = 22
 DO_CHANGE_SPEED = 178
 DO_MOUNT_CONTROL = 205
 DO_SET_CAM_TRIGG_DIST = 206
+DO_DIGICAM_CONTROL = 203  # param5 (x) = 1: take one photo now
 DO_GIMBAL_MANAGER_PITCHYAW = 1000
+DO_GIMBAL_MANAGER_CONFIGURE = 1001  # p1/p2 = -2: this mission takes primary control (PX4 denies pitch otherwise)
 IMAGE_START_CAPTURE = 2000
 IMAGE_STOP_CAPTURE = 2001
 FRAME_GLOBAL = 0
@@ -127,6 +129,8 @@ class _Builder:
         """Point the camera: DO_GIMBAL_MANAGER_PITCHYAW on PX4, DO_MOUNT_CONTROL on ArduPilot (on change)."""
         if self.pitch is not None and abs(self.pitch - pitch_deg) < 1e-3:
             return
+        if self.firmware == "px4" and self.pitch is None:
+            self.do(DO_GIMBAL_MANAGER_CONFIGURE, -2.0, -2.0, -1.0, -1.0)
         self.pitch = pitch_deg
         if self.firmware == "px4":
             self.do(DO_GIMBAL_MANAGER_PITCHYAW, pitch_deg, 0.0, math.nan, math.nan, x=GIMBAL_FLAGS_ROLL_PITCH_LOCK)
@@ -143,18 +147,30 @@ def _heading(deg: float) -> float:
     return float(deg) % 360.0
 
 
+def _interval_capture(b: _Builder, leg: Leg) -> bool:
+    """IMAGE_START_CAPTURE for interval legs on ArduPilot; PX4's camera_trigger ignores it (it needs a MAVLink
+    camera), so PX4 gets the distance trigger at the planned photo spacing instead."""
+    return leg.capture.mode == "interval" and b.firmware != "px4"
+
+
+def _spacing_m(leg: Leg) -> float:
+    return leg.capture.distance_m if leg.capture.distance_m > 0 else leg.capture.interval_s * leg.speed_m_s
+
+
 def _start_capture(b: _Builder, leg: Leg) -> None:
-    if leg.capture.mode == "interval":
+    if _interval_capture(b, leg):
         b.do(IMAGE_START_CAPTURE, 0.0, leg.capture.interval_s, 0.0, 0.0)
     else:  # p3 = 1: one photo at once, so the strip entry is covered (ArduPilot #13779)
-        b.do(DO_SET_CAM_TRIGG_DIST, leg.capture.distance_m, 0.0, 1.0, 0.0)
+        b.do(DO_SET_CAM_TRIGG_DIST, _spacing_m(leg), 0.0, 1.0, 0.0)
 
 
 def _stop_capture(b: _Builder, leg: Leg) -> None:
-    if leg.capture.mode == "interval":
+    if _interval_capture(b, leg):
         b.do(IMAGE_STOP_CAPTURE, 0.0)
     else:
         b.do(DO_SET_CAM_TRIGG_DIST, 0.0, 0.0, 0.0, 0.0)
+        if b.firmware == "px4":  # PX4 accepts the exit within its acceptance radius, before the distance
+            b.do(DO_DIGICAM_CONTROL, 0.0, 0.0, 0.0, 0.0, x=1)  # trigger's last shot: take that one here
 
 
 def _point(b: _Builder, p: RoutePoint, transit: float) -> None:

@@ -12,7 +12,7 @@ from contextlib import contextmanager
 from typing import Any
 
 from ofs_mission.adapters.mavlink.items import MissionItem
-from ofs_mission.adapters.mavlink.transport import ProgressFn
+from ofs_mission.adapters.mavlink.transport import Limits, ProgressFn
 from ofs_mission.errors import LinkError, MissionRejectedError
 
 log = logging.getLogger(__name__)
@@ -74,11 +74,15 @@ class Session:
 
 
 @contextmanager
-def session(connection: str, *, timeout_s: float) -> Iterator[Session]:
-    """A ground-station MAVSDK instance on ``connection`` with the first autopilot it sees."""
+def session(connection: str, *, timeout_s: float, limits: Limits | None = None) -> Iterator[Session]:
+    """A ground-station MAVSDK instance on ``connection`` with the first autopilot it sees.
+
+    ``limits`` is accepted for the common interface; MAVSDK's MissionRaw applies its own retry limits.
+    """
     from mavsdk import ComponentType, Configuration, Mavsdk
     from mavsdk.plugins import mission_raw
 
+    _route_mavsdk_log()
     sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     try:
         url = mavsdk_url(connection)
@@ -91,3 +95,14 @@ def session(connection: str, *, timeout_s: float) -> Iterator[Session]:
         yield Session(mission_raw.MissionRaw(system), mission_raw)
     finally:
         sdk.destroy()
+
+
+def _route_mavsdk_log() -> None:
+    """MAVSDK's own log (version banner, link chatter) goes to the ``logging`` tree, not to the terminal."""
+    from mavsdk import LogLevel, log_subscribe
+
+    def forward(level: LogLevel, message: str, file: str | None, line: int) -> bool:
+        log.log(logging.INFO if level >= LogLevel.ERROR else logging.DEBUG, "mavsdk: %s", message)
+        return True  # suppress MAVSDK's default printing
+
+    log_subscribe(forward)

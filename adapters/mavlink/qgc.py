@@ -6,12 +6,12 @@ write (MAV_FRAME_GLOBAL_RELATIVE_ALT 3 and MAV_FRAME_GLOBAL 0); the vehicle link
 
 from __future__ import annotations
 
-import json
 import math
 from typing import Any
 
 from ofs_mission.adapters.mavlink.items import NAV_WAYPOINT, MissionItem, mission_items
 from ofs_mission.adapters.route import transit_speed_m_s
+from ofs_mission.fileio import strict_json_dumps
 from ofs_mission.mission import Mission
 
 FILE_FRAME = {5: 0, 6: 3, 11: 10}  # MAV_FRAME_*_INT → the float frame files use
@@ -81,7 +81,7 @@ def plan_dict(mission: Mission, sortie: int, firmware: str = "px4") -> dict[str,
 
 def plan_bytes(mission: Mission, sortie: int, firmware: str = "px4") -> bytes:
     """``.plan`` file contents (QGC's 4-space JSON layout)."""
-    return (json.dumps(plan_dict(mission, sortie, firmware), indent=4, sort_keys=True) + "\n").encode("utf-8")
+    return (strict_json_dumps(plan_dict(mission, sortie, firmware), indent=4, sort_keys=True) + "\n").encode("utf-8")
 
 
 def _num(v: float) -> str:

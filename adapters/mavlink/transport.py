@@ -2,7 +2,10 @@
 
 Backends sit behind a small name registry: ``pymavlink`` (our own mission-protocol client, the default)
 and ``mavsdk`` (MAVSDK's MissionRaw; imported only when chosen). Connection strings are pymavlink's
-(``udpout:127.0.0.1:14540``, ``udpin:0.0.0.0:14550``, ``tcp:host:5760``, ``/dev/ttyUSB0,57600``).
+(``udpout:127.0.0.1:14540``, ``udpin:0.0.0.0:14550``, ``tcp:host:5760``, ``/dev/ttyUSB0,57600``), checked
+by ``parse_connection`` before anything opens. Every transfer ends: besides the silence timeout, a
+``Limits`` deadline scales with the item count and a stall detector fails a transfer that stops making
+progress (a vehicle re-requesting one item forever).
 """
 
 from __future__ import annotations
@@ -10,6 +13,7 @@ from __future__ import annotations
 import importlib
 import logging
 import math
+import re
 import time
 from collections.abc import Callable, Sequence
 from contextlib import AbstractContextManager
@@ -28,6 +32,66 @@ BACKENDS = {
 ProgressFn = Callable[[str, int, int], None]  # (phase "upload" | "verify", done, total)
 DEFAULT_TIMEOUT_S = 5.0
 DEFAULT_RETRIES = 2
+NETWORK_KINDS = ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin")
+_SERIAL_DEVICE = re.compile(r"^(/dev/\S+|COM\d+)$", re.IGNORECASE)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Limits:
+    """When a transfer that is not silent must still give up (defaults fit a 57600-baud radio)."""
+
+    stall_s: float = 20.0  # longest without progress (a new item requested or read back)
+    base_s: float = 30.0  # each upload / read-back must finish within base_s + per_item_s × items
+    per_item_s: float = 0.5
+    sysid_gap_s: float = 2.5  # target heartbeat missing this long while another autopilot beats: sysid changed
+
+    def deadline_s(self, items: int) -> float:
+        """The overall time one transfer of ``items`` items may take."""
+        return self.base_s + self.per_item_s * items
+
+
+@dataclass(frozen=True, kw_only=True)
+class Connection:
+    """A checked connection string: a network endpoint (kind, host, port) or a serial device and baud."""
+
+    kind: str  # one of NETWORK_KINDS, or "serial"
+    host: str = ""
+    port: int = 0
+    device: str = ""
+    baud: int = 57600
+
+    @property
+    def pymavlink(self) -> str:
+        """The string pymavlink's ``mavlink_connection`` opens."""
+        return f"{self.device},{self.baud}" if self.kind == "serial" else f"{self.kind}:{self.host}:{self.port}"
+
+
+def parse_connection(text: str) -> Connection:
+    """``udpout:HOST:PORT`` / ``udpin:`` / ``udp:`` / ``tcp:`` / ``tcpin:`` or ``/dev/ttyUSB0[,BAUD]`` → Connection.
+
+    Anything else is a ``LinkError`` naming the problem (pymavlink would open an unknown string as a
+    log file, and an out-of-range port only fails deep inside the socket layer).
+    """
+    text = (text or "").strip()
+    if not text:
+        raise LinkError("--connect is empty: give udpout:HOST:PORT, udpin:0.0.0.0:PORT, tcp:HOST:PORT "
+                        "or a serial device such as /dev/ttyUSB0,57600")
+    kind, sep, rest = text.partition(":")
+    if sep and kind in NETWORK_KINDS:
+        host, colon, port_text = rest.rpartition(":")
+        if not colon or not host or not port_text.isdigit():
+            raise LinkError(f"connection {text!r} must be {kind}:HOST:PORT")
+        port = int(port_text)
+        if not 1 <= port <= 65535:
+            raise LinkError(f"connection {text!r}: port {port} is outside 1..65535")
+        return Connection(kind=kind, host=host, port=port)
+    device, comma, baud_text = text.partition(",")
+    if _SERIAL_DEVICE.match(device):
+        if comma and not (baud_text.isdigit() and int(baud_text) > 0):
+            raise LinkError(f"connection {text!r}: baud rate {baud_text!r} is not a positive integer")
+        return Connection(kind="serial", device=device, baud=int(baud_text) if comma else 57600)
+    raise LinkError(f"connection {text!r} is not udpout:HOST:PORT, udpin:HOST:PORT, udp:, tcp:, tcpin: "
+                    "or a serial device (/dev/ttyUSB0,57600, COM3,57600)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -58,7 +122,7 @@ class Session(Protocol):
 class Backend(Protocol):
     """A backend module: ``session(connection, timeout_s=...)`` is a context manager yielding a Session."""
 
-    def session(self, connection: str, *, timeout_s: float) -> AbstractContextManager[Session]:
+    def session(self, connection: str, *, timeout_s: float, limits: Limits) -> AbstractContextManager[Session]:
         """Open a link to the vehicle (waits for its heartbeat)."""
 
 
@@ -71,19 +135,22 @@ def get_backend(name: str) -> Backend:
 
 def upload(connection: str, items: Sequence[MissionItem], *, backend: str = "pymavlink",
            timeout_s: float = DEFAULT_TIMEOUT_S, retries: int = DEFAULT_RETRIES,
-           progress: ProgressFn | None = None) -> UploadResult:
+           progress: ProgressFn | None = None, limits: Limits | None = None) -> UploadResult:
     """Upload ``items``, read them back and compare; retry the whole transfer up to ``retries`` times.
 
-    ``timeout_s`` is the longest the vehicle may stay silent before the transfer fails. A refusal
-    (e.g. MAV_MISSION_NO_SPACE) raises ``MissionRejectedError`` at once; silence raises ``LinkError``.
+    ``timeout_s`` is the longest the vehicle may stay silent before the transfer fails; ``limits``
+    bounds a transfer that is not silent but makes no progress. A refusal (e.g.
+    MAV_MISSION_NO_SPACE) raises ``MissionRejectedError`` at once; silence, a stall, a reboot or a
+    changed system id raise ``LinkError``.
     """
     items = list(items)
     if not items:
         raise MissionFormatError("nothing to upload: the mission has no items")
     _check_sequence(items)
+    conn = parse_connection(connection).pymavlink
     impl = get_backend(backend)
     resent, last_diff = 0, ""
-    with impl.session(connection, timeout_s=timeout_s) as link:
+    with impl.session(conn, timeout_s=timeout_s, limits=limits or Limits()) as link:
         t0 = time.monotonic()  # after the vehicle's heartbeat: transfer time only
         for attempt in range(1, retries + 2):
             resent += link.upload(items, progress)
@@ -98,15 +165,18 @@ def upload(connection: str, items: Sequence[MissionItem], *, backend: str = "pym
 
 
 def download(connection: str, *, backend: str = "pymavlink", timeout_s: float = DEFAULT_TIMEOUT_S,
-             progress: ProgressFn | None = None) -> list[MissionItem]:
+             progress: ProgressFn | None = None, limits: Limits | None = None) -> list[MissionItem]:
     """The mission the vehicle holds now."""
-    with get_backend(backend).session(connection, timeout_s=timeout_s) as link:
+    conn = parse_connection(connection).pymavlink
+    with get_backend(backend).session(conn, timeout_s=timeout_s, limits=limits or Limits()) as link:
         return link.download(progress)[0]
 
 
-def clear(connection: str, *, backend: str = "pymavlink", timeout_s: float = DEFAULT_TIMEOUT_S) -> None:
+def clear(connection: str, *, backend: str = "pymavlink", timeout_s: float = DEFAULT_TIMEOUT_S,
+          limits: Limits | None = None) -> None:
     """Delete the vehicle's mission (MISSION_CLEAR_ALL, acknowledged)."""
-    with get_backend(backend).session(connection, timeout_s=timeout_s) as link:
+    conn = parse_connection(connection).pymavlink
+    with get_backend(backend).session(conn, timeout_s=timeout_s, limits=limits or Limits()) as link:
         link.clear()
 
 

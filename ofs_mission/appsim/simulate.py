@@ -85,7 +85,7 @@ def run_app_sim(server: str, token: str, survey_id: str, captures_dir: Path, set
     manifest = load_captures(captures_dir) if manifest is None else manifest
     records = flight_order(manifest.records, settings.sortie)
     if not records:
-        raise CaptureFormatError(f"{captures_dir}: no capture of sortie {settings.sortie} in the manifest")
+        raise CaptureFormatError(f"{captures_dir}: no capture of sortie {(settings.sortie or 0) + 1} in the manifest")
     rng = random.Random(settings.seed)
     report = DeliveryReport(survey=survey_id, frames=len(records))
     start = time.monotonic()
@@ -113,7 +113,7 @@ def _download(client: ServiceClient, survey_id: str, settings: SimSettings, sort
     """Fetch the full mission and each flown sortie in the app's format (as the phone does before take-off)."""
     size = len(_with_retries(partial(client.get_bytes, f"/v1/surveys/{survey_id}/mission"), settings))
     for s in sorted(sorties):
-        path = f"/v1/surveys/{survey_id}/sorties/{s}/mission?format={settings.mission_format}"
+        path = f"/v1/surveys/{survey_id}/sorties/{s + 1}/mission?format={settings.mission_format}"  # from 1
         size += len(_with_retries(partial(client.get_bytes, path), settings))
     return size
 

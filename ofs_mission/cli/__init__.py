@@ -9,6 +9,7 @@ from __future__ import annotations
 import importlib
 import logging
 import sys
+import warnings
 
 import click
 
@@ -25,6 +26,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "serve": ("serve", "Run the field workstation service (API, uploads, status page)."),
     "sitl": ("sitl", "Dry-run sorties (kinematic model or PX4 SITL) and report planned vs flown."),
     "app-sim": ("app_sim", "Simulate the phone app: download a sortie, upload its frames, print feedback."),
+    "recon": ("recon", "Reconstruct from captures: sparse geometry, registration, Gaussian splatting."),
 }
 
 
@@ -51,21 +53,33 @@ class LazyGroup(click.Group):
 def cli(verbose: int) -> None:
     """OpenFlyScan: plan, export, dry-run and reacquire drone surveys for 3D Gaussian Splatting."""
     level = logging.WARNING - 10 * verbose
+    if verbose == 0:  # library warnings (shapely RuntimeWarnings, ...) are not for the operator; -v shows them
+        warnings.simplefilter("ignore")
     logging.basicConfig(level=max(level, logging.DEBUG), format="%(levelname)s %(name)s: %(message)s")
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script: user errors are one line and exit code 2."""
+    from ofs_mission.cli.errors import run_guarded
+
+    return run_guarded(lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int:
     try:
         result = cli.main(args=argv, prog_name="ofs", standalone_mode=False)
     except OfsError as exc:
-        click.echo(f"error: {exc}", err=True)
+        from ofs_mission.cli.errors import one_line
+
+        click.echo(f"error: {one_line(exc)}", err=True)
         return exc.exit_code
     except click.exceptions.Abort:
         click.echo("aborted", err=True)
         return 130
-    except click.ClickException as exc:
-        exc.show()
+    except click.ClickException as exc:  # bad option values, unknown options: one line, like every error
+        from ofs_mission.cli.errors import click_error_line
+
+        click.echo(click_error_line(exc), err=True)
         return 2
     except click.exceptions.Exit as exc:
         return int(exc.exit_code or 0)

@@ -8,6 +8,7 @@ from typing import Any
 
 import click
 
+from ofs_mission.cli.options import FiniteFloatRange
 from ofs_mission.errors import ServiceError
 
 
@@ -28,12 +29,13 @@ def read_token(token: str | None, token_file: str | None) -> str:
 @click.option("--survey", "survey_id", required=True, help="Survey id (from POST /v1/surveys).")
 @click.option("--captures", "captures_dir", required=True, type=click.Path(exists=True, file_okay=False),
               help="Capture directory: images + captures.json (ofs.captures/1).")
-@click.option("--sortie", type=click.IntRange(min=0), default=None, help="Fly only this sortie (default: all).")
+@click.option("--sortie", type=click.IntRange(min=1), default=None, metavar="N",
+              help="Fly only this sortie, counted from 1 (default: all).")
 @click.option("--realtime", is_flag=True, help="Upload at the pace the frames were shot.")
-@click.option("--drop", type=click.FloatRange(0.0, 0.9), default=0.0, show_default=True,
+@click.option("--drop", type=FiniteFloatRange(0.0, 0.9), default=0.0, show_default=True,
               help="Probability that an upload attempt fails on purpose (cut body or lost reply).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the injected failures.")
-@click.option("--backoff", "backoff_s", type=click.FloatRange(0.001, 60), default=0.25, show_default=True,
+@click.option("--backoff", "backoff_s", type=FiniteFloatRange(0.001, 60), default=0.25, show_default=True,
               help="First retry delay [s]; doubles per attempt, with jitter.")
 @click.option("--max-attempts", type=click.IntRange(1, 100), default=12, show_default=True)
 @click.option("--format", "mission_format", type=click.Choice(["dji-json", "kmz", "plan", "waypoints"]),
@@ -51,6 +53,8 @@ def command(server: str, survey_id: str, captures_dir: str, token: str | None, t
     from ofs_mission.captures import load_captures
 
     secret = read_token(token, token_file)
+    if behaviour.get("sortie") is not None:
+        behaviour["sortie"] -= 1  # the person counts from 1, the capture records from 0
     settings = SimSettings(**behaviour)  # sortie, realtime, drop, seed, backoff_s, max_attempts, mission_format
     check_access(server, secret, survey_id, settings)
     manifest = load_captures(captures_dir)

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from ofs_mission.cli.options import camera_option, json_option, output_dir_option
+from ofs_mission.cli.options import FINITE_FLOAT, camera_option, json_option, output_dir_option
 
 if TYPE_CHECKING:
     from ofs_mission.mission import Mission
@@ -24,16 +24,20 @@ if TYPE_CHECKING:
 @camera_option
 @click.option("--targets", "n_targets", type=int, default=24, show_default=True, help="Number of targets.")
 @click.option("--max-images", type=int, default=150, show_default=True)
-@click.option("--max-path-m", type=float, default=2500.0, show_default=True)
-@click.option("--max-time-s", type=float, default=1500.0, show_default=True)
-@click.option("--min-height-m", type=float, default=15.0, show_default=True, help="Lowest strip height above home.")
-@click.option("--max-height-m", type=float, default=120.0, show_default=True)
+@click.option("--max-path-m", type=FINITE_FLOAT, default=2500.0, show_default=True)
+@click.option("--max-time-s", type=FINITE_FLOAT, default=1500.0, show_default=True)
+@click.option("--min-height-m", type=FINITE_FLOAT, default=15.0, show_default=True,
+              help="Lowest strip height above home.")
+@click.option("--max-height-m", type=FINITE_FLOAT, default=120.0, show_default=True)
 @click.option("--no-occlusion", is_flag=True, help="Skip ray casting against the surface samples.")
+@click.option("--extra-families", is_flag=True,
+              help="Also offer strips facing each facade normal (±40°) and the existing views' widest gap "
+                   "(not in the paper; benchmarks/eval_reacq.py compares both).")
 @output_dir_option
 @json_option
 def command(targets_file: str, captures_file: str, surface_file: str, camera: str, n_targets: int,
             max_images: int, max_path_m: float, max_time_s: float, min_height_m: float, max_height_m: float,
-            no_occlusion: bool, output_dir: str, as_json: bool) -> None:
+            no_occlusion: bool, extra_families: bool, output_dir: str, as_json: bool) -> None:
     """Plan complementary reacquisition strips for the worst regions of TARGETS_FILE (ofs.targets/1)."""
     from ofs_mission.captures import load_captures
     from ofs_mission.geo.camera import load_camera
@@ -43,7 +47,7 @@ def command(targets_file: str, captures_file: str, surface_file: str, camera: st
 
     limits = ReacqLimits(max_images=max_images, max_path_m=max_path_m, max_time_s=max_time_s,
                          min_height_m=min_height_m, max_height_m=max_height_m, n_targets=n_targets)
-    config = ReacqConfig(occlusion="none" if no_occlusion else "splat")
+    config = ReacqConfig(occlusion="none" if no_occlusion else "splat", extra_families=extra_families)
     inputs = (load_targets(targets_file), load_captures(captures_file), load_surface(surface_file),
               load_camera(camera))
     mission, report = _plan(inputs, limits, config)
@@ -55,6 +59,10 @@ def command(targets_file: str, captures_file: str, surface_file: str, camera: st
         click.echo(f"{len(mission.legs)} strips, {s.image_count} images, {s.path_length_m:.0f} m, "
                    f"{s.flight_time_s / 60:.1f} min in {s.sortie_count} sortie(s); support "
                    f"{report['support']['best_pair_before']:.3f} → {report['support']['best_pair_after']:.3f}")
+        groups = [g for g in report["coverage"] if g["satisfied"] is not None]
+        rejected = report["selection"]["rejected"]["counts"]
+        click.echo(f"  region–direction groups covered: {sum(g['satisfied'] for g in groups)} of {len(groups)}"
+                   + (f"; refused by limits: {', '.join(f'{k} {v}' for k, v in rejected.items())}" if rejected else ""))
         for key, path in paths.items():
             click.echo(f"  {key:8s} {path}")
 
@@ -78,14 +86,14 @@ def _plan(inputs: tuple, limits: ReacqLimits, config: ReacqConfig) -> tuple[Miss
 
 def write_reacq_outputs(mission: Mission, report: dict[str, Any], out_dir: Path) -> dict[str, Path]:
     """mission.json, mission.geojson, reacq_report.json and reacq.png; all rendered before any is written."""
-    from ofs_mission.fileio import atomic_write_bytes
+    from ofs_mission.fileio import atomic_write_bytes, strict_json_dumps
     from ofs_mission.mission_geojson import mission_to_geojson
     from ofs_mission.reacq.report import render_reacq_png
 
     payloads = {
-        "mission": ("mission.json", (json.dumps(mission.to_dict(), indent=1) + "\n").encode()),
-        "geojson": ("mission.geojson", json.dumps(mission_to_geojson(mission)).encode()),
-        "report": ("reacq_report.json", (json.dumps(report, indent=1) + "\n").encode()),
+        "mission": ("mission.json", (strict_json_dumps(mission.to_dict(), indent=1) + "\n").encode()),
+        "geojson": ("mission.geojson", strict_json_dumps(mission_to_geojson(mission)).encode()),
+        "report": ("reacq_report.json", (strict_json_dumps(report, indent=1) + "\n").encode()),
         "png": ("reacq.png", render_reacq_png(mission, report)),
     }
     paths = {}

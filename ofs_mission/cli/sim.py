@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import click
 
-from ofs_mission.cli.options import output_dir_option
+from ofs_mission.cli.options import FINITE_FLOAT, ceiling_option, force_option, output_dir_option
 from ofs_mission.errors import SceneError
 
 
@@ -44,9 +45,9 @@ def command() -> None:
 @click.option("--seed", type=int, default=0, show_default=True, help="Same seed, same scene.")
 @click.option("--size", default="200x200", show_default=True, help="Scene square WIDTHxHEIGHT [m].")
 @click.option("--preset", type=click.Choice(["block", "campus", "lakeside"]), default="block", show_default=True)
-@click.option("--max-height", type=float, default=100.0, show_default=True, help="Tallest building allowed [m].")
+@click.option("--max-height", type=FINITE_FLOAT, default=100.0, show_default=True, help="Tallest building allowed [m].")
 @click.option("--anchor", default=None, help="LAT,LON[,GROUND_AMSL] of the scene centre (default: Zürich).")
-@click.option("--sample-spacing", type=float, default=1.0, show_default=True,
+@click.option("--sample-spacing", type=FINITE_FLOAT, default=1.0, show_default=True,
               help="Mean spacing of surface_samples.ply [m].")
 @output_dir_option
 def scene_cmd(seed: int, size: str, preset: str, max_height: float, anchor: str | None, sample_spacing: float,
@@ -86,10 +87,11 @@ def scene_cmd(seed: int, size: str, preset: str, max_height: float, anchor: str 
 @click.option("--scene", "scene_dir", required=True, type=click.Path(file_okay=False), help="SCENE_DIR.")
 @click.option("--flight", type=click.Path(dir_okay=False), default=None,
               help="Dry-run flight log CSV: render its photo events instead of the planned photos.")
-@click.option("--scale", type=float, default=0.25, show_default=True, help="Image size / camera resolution.")
+@click.option("--scale", type=FINITE_FLOAT, default=0.25, show_default=True, help="Image size / camera resolution.")
 @click.option("--width", type=int, default=None, help="Image width [px] (overrides --scale).")
-@click.option("--gps-sigma", type=float, default=1.5, show_default=True, help="Horizontal GNSS error 1-sigma [m].")
-@click.option("--gps-correlation", type=float, default=20.0, show_default=True,
+@click.option("--gps-sigma", type=FINITE_FLOAT, default=1.5, show_default=True,
+              help="Horizontal GNSS error 1-sigma [m].")
+@click.option("--gps-correlation", type=FINITE_FLOAT, default=20.0, show_default=True,
               help="GNSS error correlation time [s] (0 = white).")
 @click.option("--sun", default="150,45", show_default=True, help="Sun AZIMUTH,ELEVATION [deg].")
 @click.option("--shadows/--no-shadows", default=True, show_default=True)
@@ -100,15 +102,19 @@ def scene_cmd(seed: int, size: str, preset: str, max_height: float, anchor: str 
 @click.option("--limit", type=int, default=None, help="Render only the first N captures.")
 @click.option("--workers", type=int, default=1, show_default=True,
               help="Render processes (1 = this process, already multi-threaded).")
+@ceiling_option
 @output_dir_option
+@force_option
 def capture_cmd(mission_file: str, scene_dir: str, flight: str | None, scale: float, width: int | None,
                 gps_sigma: float, gps_correlation: float, sun: str, shadows: bool, motion_blur: bool,
-                truth_maps: bool, seed: int, limit: int | None, workers: int, output_dir: str) -> None:
+                truth_maps: bool, seed: int, limit: int | None, workers: int, ceiling_m: float, output_dir: str,
+                force: bool) -> None:
     """Render every capture of MISSION_FILE in SCENE_DIR into OUTPUT (images, captures.json, truth/)."""
     from dataclasses import replace
 
     from rich.progress import Progress
 
+    from ofs_mission.fileio import check_output_dir, staged_directory
     from ofs_mission.mission import load_mission
     from ofs_mission.sitl.capture.sensor import PoseNoise, SensorModel
     from ofs_mission.sitl.capture.shots import shots_from_flight, shots_from_mission
@@ -118,12 +124,14 @@ def capture_cmd(mission_file: str, scene_dir: str, flight: str | None, scale: fl
 
     if not (0.005 <= scale <= 1.0) or (width is not None and not 16 <= width <= 8192):
         raise SceneError("--scale must be 0.005 … 1 and --width 16 … 8192 px")
-    if gps_sigma < 0 or gps_correlation < 0:
-        raise SceneError("--gps-sigma and --gps-correlation must be ≥ 0")
+    if not (0 <= gps_sigma <= 1000 and 0 <= gps_correlation <= 1e6):  # also refuses nan
+        raise SceneError("--gps-sigma must be 0 … 1000 m and --gps-correlation 0 … 1e6 s")
     az, el = parse_floats(sun, "--sun", (2,))
-    if not 1 <= el <= 90:
-        raise SceneError(f"--sun elevation must be 1 … 90°, got {el:g}")
-    mission = load_mission(mission_file)
+    if not (1 <= el <= 90 and math.isfinite(az)):
+        raise SceneError(f"--sun must be a finite azimuth and an elevation of 1 … 90°, got {sun!r}")
+    out = Path(output_dir)
+    check_output_dir(out, ("captures.json",), force)  # before any rendering
+    mission = load_mission(mission_file, ceiling_m)
     scene = load_scene(scene_dir)
     shots = shots_from_flight(flight, mission) if flight else shots_from_mission(mission)
     if limit is not None:
@@ -135,9 +143,11 @@ def capture_cmd(mission_file: str, scene_dir: str, flight: str | None, scale: fl
                       correlation_s=gps_correlation),
         lighting=Lighting(sun_azimuth_deg=az, sun_elevation_deg=el, shadows=shadows),
     )
-    with Progress() as bar:
+    if not shots:
+        raise SceneError("nothing to render: the mission (or --limit) leaves no captures")
+    with Progress() as bar, staged_directory(out, last=("captures.json",)) as staging:
         task = bar.add_task("rendering captures", total=len(shots))
-        result = simulate_captures(mission, scene, shots, Path(output_dir), options,
+        result = simulate_captures(mission, scene, shots, staging, options,
                                    progress=lambda n: bar.update(task, advance=n))
     m = result.manifest
     empty = sum(1 for h in result.hit_fractions if h == 0.0)

@@ -6,44 +6,41 @@ request, battery exceeded, a sortie that did not finish), with the reasons on st
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
-from ofs_mission.cli.options import output_dir_option
-from ofs_mission.errors import DryRunProblemError, MissionFormatError
+from ofs_mission.cli.options import FINITE_FLOAT, ceiling_option, output_dir_option, parse_sortie, sortie_option
+from ofs_mission.errors import DryRunProblemError
 
 
 def parse_sorties(text: str, sortie_count: int) -> list[int]:
-    """``all`` or a 0-based sortie number → the sortie indices to fly."""
-    if text.strip().lower() == "all":
-        return list(range(sortie_count))
-    try:
-        index = int(text)
-    except ValueError:
-        raise MissionFormatError(f"--sortie must be a sortie number (0-based) or 'all', got {text!r}") from None
-    if not 0 <= index < sortie_count:
-        raise MissionFormatError(
-            f"sortie {index} does not exist (the mission has {sortie_count}: 0…{sortie_count - 1})")
-    return [index]
+    """``all`` or a sortie number counted from 1 → the 0-based sortie indices to fly."""
+    index = parse_sortie(text, sortie_count)
+    return list(range(sortie_count)) if index is None else [index]
 
 
 @click.command("sitl")
 @click.argument("mission_file", type=click.Path(dir_okay=False))
-@click.option("--sortie", default="all", show_default=True, help="Sortie to fly (0-based) or 'all'.")
+@sortie_option(default="all", what="Sortie to fly")
 @click.option("--engine", type=click.Choice(["kinematic", "px4"]), default="kinematic", show_default=True)
 @click.option("--px4", "px4_dir", default=None, type=click.Path(file_okay=False),
               help="PX4 SITL build directory (or PX4-Autopilot tree); default $PX4_SITL_DIR.")
-@click.option("--speed-factor", type=float, default=1.0, show_default=True,
+@click.option("--speed-factor", type=FINITE_FLOAT, default=1.0, show_default=True,
               help="PX4 lockstep speed-up (≤ 10 on 2 cores).")
+@ceiling_option
 @output_dir_option
 def command(mission_file: str, sortie: str, engine: str, px4_dir: str | None,
-            speed_factor: float, output_dir: str) -> None:
+            speed_factor: float, ceiling_m: float, output_dir: str) -> None:
     """Dry-run MISSION_FILE and write flightlog.csv, dryrun.json and dryrun.png to OUTPUT."""
     from rich.console import Console
 
+    from ofs_mission.fileio import check_output_dir
     from ofs_mission.mission import load_mission
     from ofs_mission.sitl.dryrun import dry_run
 
-    mission = load_mission(mission_file)
+    check_output_dir(Path(output_dir))  # before flying: a blocked -o fails at once
+    mission = load_mission(mission_file, ceiling_m)
     indices = parse_sorties(sortie, len(mission.sorties))
     console = Console(stderr=True)
     with console.status("dry run") as status:
@@ -65,7 +62,7 @@ def _print_summary(report, paths) -> None:  # type: ignore[no-untyped-def]
                  "max deviation [m]"):
         table.add_column(name)
     for s in report.sorties:
-        table.add_row(str(s.index), f"{s.photos_planned}/{s.photos_taken}/{s.photos_missed}",
+        table.add_row(str(s.index + 1), f"{s.photos_planned}/{s.photos_taken}/{s.photos_missed}",
                       f"{s.flight_time_planned_s:.0f}/{s.flight_time_flown_s:.0f}",
                       f"{s.battery_planned_wh:.2f}/{s.battery_used_wh:.2f}/{s.battery_usable_wh:.2f}",
                       f"{s.max_path_deviation_m:.1f}")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -18,7 +19,7 @@ from ofs_mission.errors import GeometryError
 from ofs_mission.geo.camera import Camera
 from ofs_mission.geo.footprint import compute_footprint
 from ofs_mission.reacq.config import ReacqConfig, ReacqLimits
-from ofs_mission.reacq.grouping import CaptureTask, direction_bins
+from ofs_mission.reacq.grouping import CaptureTask, direction_bins, principal_directions
 from ofs_mission.survey import choose_speed
 
 COMPASS = {0.0: "N", 90.0: "E", 180.0: "S", 270.0: "W"}
@@ -58,6 +59,11 @@ class Row:
     def n_images(self) -> int:
         return len(self.photos_xy)
 
+    @cached_property
+    def ends6(self) -> np.ndarray:
+        """(start x, y, alt, end x, y, alt), computed once (the tour bookkeeping reads it often)."""
+        return np.array([*self.start_xy, self.alt_m, *self.end_xy, self.alt_m])
+
 
 @dataclass(frozen=True)
 class Family:
@@ -67,7 +73,7 @@ class Family:
     task: int
     kind: str  # "strips" | "grid"
     direction: str
-    source: str  # "five" | "normal" | "gap"
+    source: str  # "strips" (scattered) | "grid" (area) | "extra" (cfg.extra_families only)
     rows: tuple[Row, ...]
 
 
@@ -79,19 +85,31 @@ def direction_label(look_az_deg: float, pitch_deg: float) -> str:
 
 
 def task_directions(task: CaptureTask, normals: np.ndarray, existing_az: np.ndarray,
-                    cfg: ReacqConfig) -> list[tuple[float, float, str]]:
-    """(look azimuth, pitch, source) for a task: five-direction set, normal-facing, existing-gap."""
+                    cfg: ReacqConfig, five_only: bool = False) -> list[tuple[float, float, str]]:
+    """(look azimuth, pitch, source) of a task's candidate families, as the paper sets them.
+
+    An area task (contiguous targets) gets a local grid in the five scan directions (nadir + four
+    obliques); scattered targets get short parallel strips in the scan directions that are principal
+    for at least one of their targets (surface orientation guides the strips). ``five_only`` gives
+    every task the five directions (the five-direction baseline). Only with ``cfg.extra_families``:
+    strips facing each facade normal and ±40°, and one looking into the existing views' widest gap.
+    """
     dx, dy = task.bbox_max[:2] - task.bbox_min[:2]
-    dirs = [(90.0 if dx >= dy else 0.0, -90.0, "five")]
-    dirs += [(az, cfg.oblique_pitch_deg, "five") for az in (0.0, 90.0, 180.0, 270.0)]
-    bins = direction_bins(normals)
-    for b in np.unique(bins[bins > 0]):
-        n = normals[bins == b, :2].mean(axis=0)
-        facing = math.degrees(math.atan2(n[0], n[1])) % 360.0
-        dirs += [((facing + 180.0 + d) % 360.0, cfg.facade_pitch_deg, "normal") for d in (0.0, -40.0, 40.0)]
-    gap = widest_gap_deg(existing_az)
-    if gap is not None:
-        dirs.append(((gap + 180.0) % 360.0, cfg.facade_pitch_deg, "gap"))
+    five = [(90.0 if dx >= dy else 0.0, -90.0)] + [(az, cfg.oblique_pitch_deg) for az in (0.0, 90.0, 180.0, 270.0)]
+    if five_only or task.kind == "area":
+        dirs = [(a, p, "grid" if task.kind == "area" else "strips") for a, p in five]
+    else:
+        need = np.flatnonzero(principal_directions(normals, cfg.oblique_pitch_deg, cfg.principal_max_deg).any(axis=0))
+        dirs = [(*five[k], "strips") for k in need.tolist()]
+    if cfg.extra_families and not five_only:
+        bins = direction_bins(normals)
+        for b in np.unique(bins[bins > 0]):
+            n = normals[bins == b, :2].mean(axis=0)
+            facing = math.degrees(math.atan2(n[0], n[1])) % 360.0
+            dirs += [((facing + 180.0 + d) % 360.0, cfg.facade_pitch_deg, "extra") for d in (0.0, -40.0, 40.0)]
+        gap = widest_gap_deg(existing_az)
+        if gap is not None:
+            dirs.append(((gap + 180.0) % 360.0, cfg.facade_pitch_deg, "extra"))
     return _dedupe(dirs)
 
 
@@ -122,8 +140,8 @@ def family_rows(task: CaptureTask, pos: np.ndarray, look_az: float, pitch: float
     if not nadir:  # keep the horizon out of the image
         pitch = min(pitch, -(camera.vfov_deg / 2.0 + 1.5))
     u = pos[:, 2]
-    h = (u.max() if nadir else u.mean()) + cfg.standoff_m * math.sin(math.radians(-pitch))
-    h = float(np.clip(h, limits.min_height_m, limits.max_height_m))
+    # the paper's geometry, not clamped: the feasibility check rejects a strip outside the height limits
+    h = float((u.max() if nadir else u.mean()) + cfg.standoff_m * math.sin(math.radians(-pitch)))
     rel = h - float(u.mean())
     if h - float(u.max()) < 3.0 or rel <= 0:
         return None
@@ -173,9 +191,7 @@ def generate_candidates(tasks: list[CaptureTask], pos: np.ndarray, normals: np.n
     families: list[Family] = []
     for task in tasks:
         gaps = existing_az[task.index] if existing_az is not None else np.zeros(0)
-        for look_az, pitch, source in task_directions(task, normals[task.targets], gaps, cfg):
-            if five_only and source != "five":
-                continue
+        for look_az, pitch, source in task_directions(task, normals[task.targets], gaps, cfg, five_only):
             rows = family_rows(task, pos[task.targets], look_az, pitch, camera, cfg, limits, interval_mode,
                                cfg.min_new_positions)
             if not rows:

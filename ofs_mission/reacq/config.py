@@ -65,6 +65,11 @@ class ReacqConfig:
     speed_m_s: float | None = None
     reserve: float = 0.25
     occlusion: str = "splat"  # "splat" (ray casting against sample discs) or "none"
+    principal_max_deg: float = 60.0  # a scan direction is principal for a target when its ray is this near the normal
+    candidate_reach_m: float = 80.0  # a candidate photo is scored against every sample within this distance
+    # Off by default (not in the paper): add strips facing each facade normal (and ±40°) and one looking
+    # into the widest azimuth gap of the existing views. The evaluation switches it on and off.
+    extra_families: bool = False
 
     def __post_init__(self) -> None:
         _check(0 < self.stereo_min_deg < self.stereo_max_deg < 180, "need 0 < stereo min < stereo max < 180°")
@@ -77,6 +82,8 @@ class ReacqConfig:
         _check(self.samples_per_target >= 1 and self.max_existing_views >= 1, "sample and view counts must be ≥ 1")
         _check(self.standoff_m > 0 and self.group_radius_m >= 0, "standoff must be > 0 and group radius ≥ 0")
         _check(self.occlusion in ("splat", "none"), f"unknown occlusion model {self.occlusion!r}")
+        _check(0 < self.principal_max_deg < 90 and self.candidate_reach_m > 0,
+               "principal angle must be in (0, 90)° and candidate reach > 0")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict for the report."""

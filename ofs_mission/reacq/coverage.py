@@ -1,78 +1,111 @@
 """Step 4: coverage of every region–direction group by the selected strips.
 
-A strip's score for a target is its strongest usable view pair (both photos pass the strip rule,
-angle inside 8°–60°). A target is covered when the best score among the selected strips reaches
-``coverage_fraction`` (80 %) of its best candidate score; a group — targets of one capture task sharing
-a principal viewing direction — is satisfied when its covered targets carry ``group_weight_fraction``
-(95 %) of the predicted-error weight of its targets that have a valid candidate at all.
+Each target has its principal viewing directions (``grouping.principal_directions``: the scan
+directions whose rays lie near its normal); each (target, direction) is one coverage *item*, and the
+region–direction group of an item is (its target's capture task, the direction). An item is scored
+only by strips of its direction: a strip's score is its strongest usable view pair (both photos pass
+the strip rule, angle inside 8°–60°). An item is covered when the best score among the selected
+strips of its direction reaches ``coverage_fraction`` (80 %) of its best candidate score from that
+direction; a group is satisfied when its covered items carry ``group_weight_fraction`` (95 %) of the
+predicted-error weight of its items that have a valid candidate at all. Strips of any task count.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ofs_mission.reacq.support import FamilyTable
 
+N_DIRECTIONS = 5
+
 
 def strip_scores(ft: FamilyTable) -> np.ndarray:
-    """(R, m): each row's strongest usable view pair inside the row."""
+    """(R, m_f): each row's strongest usable view pair inside the row, at the family's columns."""
     r_n = ft.q.shape[0]
     diag = ft.m_pair[np.arange(r_n), np.arange(r_n)]  # (R, K, m)
     return diag.max(axis=1)
 
 
+@dataclass(frozen=True)
+class FamilyItems:
+    """The coverage items a family can score: item indices and the family column of each item's target."""
+
+    items: np.ndarray
+    cols: np.ndarray
+
+
 @dataclass
 class CoverageState:
-    """Per-target (task samples, centre samples weighted) best candidate and selected scores."""
+    """Per item (target × principal direction): best candidate score, best selected score, weight, group."""
 
-    best: np.ndarray  # (m,) best candidate strip score
-    selected: np.ndarray  # (m,) best selected strip score
-    weight: np.ndarray  # (m,) predicted error on target centres, 0 elsewhere
-    group: np.ndarray  # (m,) region–direction group label
+    best: np.ndarray  # (n,) best candidate strip score from the item's direction
+    selected: np.ndarray  # (n,) best selected strip score from the item's direction
+    weight: np.ndarray  # (n,) predicted error of the item's target
+    group: np.ndarray  # (n,) region–direction group: task × N_DIRECTIONS + direction
+    target: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # (n,) target index
     coverage_fraction: float = 0.8
     group_weight_fraction: float = 0.95
+    covered_by: dict[int, int] = field(default_factory=dict)  # item → index of the accepted package
     _unsatisfied: np.ndarray | None = None  # cache, cleared by ``add``
 
     def covered(self, score: np.ndarray | None = None) -> np.ndarray:
-        """Targets whose (selected or given) score reaches the coverage fraction of their best score."""
+        """Items whose (selected or given) score reaches the coverage fraction of their best score."""
         s = self.selected if score is None else score
         return (self.best > 0) & (s >= self.coverage_fraction * self.best - 1e-9)
 
-    def group_fractions(self) -> dict[int, float]:
-        """Covered share of each group's error weight among targets with valid candidates."""
+    def _fractions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(group ids, covered weight fraction per group (NaN: no valid item), group index of each item)."""
+        ids, inv = np.unique(self.group, return_inverse=True)
         valid = (self.best > 0) & (self.weight > 0)
-        cov = self.covered()
-        out = {}
-        for g in np.unique(self.group[valid]):
-            members = valid & (self.group == g)
-            out[int(g)] = float(self.weight[members & cov].sum() / self.weight[members].sum())
-        return out
+        total = np.bincount(inv, weights=np.where(valid, self.weight, 0.0), minlength=len(ids))
+        cov = np.bincount(inv, weights=np.where(valid & self.covered(), self.weight, 0.0), minlength=len(ids))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return ids, np.where(total > 0, cov / total, np.nan), inv
+
+    def group_fractions(self) -> dict[int, float]:
+        """Covered share of each group's error weight among items with valid candidates."""
+        ids, frac, _ = self._fractions()
+        return {int(g): float(f) for g, f in zip(ids, frac, strict=True) if not np.isnan(f)}
 
     def unsatisfied(self) -> np.ndarray:
-        """(m,) True for targets in groups below the required weight fraction."""
+        """(n,) True for items in groups below the required weight fraction."""
         if self._unsatisfied is None:
-            fr = self.group_fractions()
-            bad = [g for g, f in fr.items() if f < self.group_weight_fraction - 1e-9]
-            self._unsatisfied = np.isin(self.group, bad)
+            _, frac, inv = self._fractions()
+            bad = ~np.isnan(frac) & (frac < self.group_weight_fraction - 1e-9)
+            self._unsatisfied = bad[inv]
         return self._unsatisfied
 
-    def gain(self, package_score: np.ndarray) -> float:
-        """Error weight newly covered in unsatisfied groups if a package with these scores is added."""
-        new = self.covered(np.maximum(self.selected, package_score)) & ~self.covered()
-        return float(self.weight[new & self.unsatisfied()].sum())
+    def _newly(self, items: np.ndarray, score: np.ndarray) -> np.ndarray:
+        best, sel = self.best[items], self.selected[items]
+        ok = best > 0
+        now = ok & (np.maximum(sel, score) >= self.coverage_fraction * best - 1e-9)
+        before = ok & (sel >= self.coverage_fraction * best - 1e-9)
+        return now & ~before
 
-    def add(self, package_score: np.ndarray) -> None:
-        """Record an accepted package."""
-        self.selected = np.maximum(self.selected, package_score)
+    def gain(self, items: np.ndarray, score: np.ndarray) -> float:
+        """Error weight newly covered in unsatisfied groups if a package scoring ``score`` at ``items`` is added."""
+        new = self._newly(items, score) & self.unsatisfied()[items]
+        return float(self.weight[items][new].sum())
+
+    def add(self, items: np.ndarray, score: np.ndarray, package: int = -1) -> np.ndarray:
+        """Record an accepted package; returns the groups whose covered weight changed."""
+        new = self._newly(items, score)
+        for i in items[new]:
+            self.covered_by.setdefault(int(i), package)
+        self.selected[items] = np.maximum(self.selected[items], score)
         self._unsatisfied = None
+        return np.unique(self.group[items[new]])
 
 
-def coverage_state(tables: list[FamilyTable], weight: np.ndarray, group: np.ndarray, coverage_fraction: float,
+def coverage_state(tables: dict[int, FamilyTable], fam_items: dict[int, FamilyItems], weight: np.ndarray,
+                   group: np.ndarray, target: np.ndarray, coverage_fraction: float,
                    group_weight_fraction: float) -> CoverageState:
-    """Initial state of one task: best candidate scores over all its families' rows."""
+    """Initial state: each item's best candidate score over the rows of the families of its direction."""
     best = np.zeros(len(weight))
-    for ft in tables:
-        best = np.maximum(best, strip_scores(ft).max(axis=0))
-    return CoverageState(best, np.zeros(len(weight)), weight, group, coverage_fraction, group_weight_fraction)
+    for f, fi in fam_items.items():
+        if len(fi.items):
+            np.maximum.at(best, fi.items, strip_scores(tables[f])[:, fi.cols].max(axis=0))
+    return CoverageState(best, np.zeros(len(weight)), weight, group, target, coverage_fraction,
+                         group_weight_fraction)

@@ -12,7 +12,7 @@ from scipy.spatial import cKDTree
 
 from ofs_mission.reacq.targets import Region, region_arrays
 
-DIRECTION_BINS = ("up", "N", "E", "S", "W")  # principal viewing directions of a region
+DIRECTIONS = ("nadir", "N", "E", "S", "W")  # the five scan directions (camera look directions)
 
 
 def merge_duplicates(regions: list[Region] | tuple[Region, ...], radius_m: float = 3.0,
@@ -59,6 +59,38 @@ def select_targets(regions: list[Region], n: int) -> list[Region]:
     err = np.array([r.error for r in regions], dtype=float)
     order = np.lexsort((np.arange(len(regions)), -err))[:n]
     return [regions[i] for i in order]
+
+
+def direction_forwards(oblique_pitch_deg: float) -> np.ndarray:
+    """(5, 3) camera forward vectors of the five scan directions (nadir, then looking N/E/S/W)."""
+    p = math.radians(oblique_pitch_deg)
+    out = [[0.0, 0.0, -1.0]]
+    for az in (0.0, 90.0, 180.0, 270.0):
+        a = math.radians(az)
+        out.append([math.sin(a) * math.cos(p), math.cos(a) * math.cos(p), math.sin(p)])
+    return np.array(out)
+
+
+def principal_directions(normals: np.ndarray, oblique_pitch_deg: float = -45.0,
+                         max_deg: float = 60.0) -> np.ndarray:
+    """(n, 5) bool: the scan directions whose view ray lies within ``max_deg`` of each target's normal.
+
+    A roof needs nadir and the four obliques (45° off vertical at −45° pitch), a facade facing south
+    needs the camera looking north, a facade facing south-west the cameras looking north and east. A
+    target with no direction that close gets the nearest one, so every target has at least one.
+    """
+    cos = np.asarray(normals, float) @ -direction_forwards(oblique_pitch_deg).T  # (n, 5)
+    out = cos >= math.cos(math.radians(max_deg)) - 1e-6
+    nearest = np.argmax(cos, axis=1)
+    out[np.arange(len(out)), nearest] = True
+    return out
+
+
+def direction_index(look_az_deg: float, pitch_deg: float) -> int:
+    """Scan direction (index into ``DIRECTIONS``) a strip belongs to: nadir, else the nearest compass oblique."""
+    if pitch_deg <= -89.999:
+        return 0
+    return 1 + int(round((look_az_deg % 360.0) / 90.0)) % 4
 
 
 def direction_bins(normals: np.ndarray) -> np.ndarray:

@@ -4,13 +4,13 @@ A package is a contiguous row range of one family. With rows already selected in
 also brings the intermediate rows that keep the scan continuous (the hull of old and new rows), and
 ``n(A)`` counts every image it adds. Feasibility (image count, estimated path length, estimated
 flight time, heights) is checked for the best package only; an infeasible one is skipped until its
-task changes.
+family's gain changes, and recorded with the limit it breaks.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -46,6 +46,7 @@ class Selection:
     tour: list[tuple[Row, bool]] = field(default_factory=list)  # (row, flown end → start)
     images: int = 0
     log: list[dict] = field(default_factory=list)
+    rejected: list[dict] = field(default_factory=list)  # best packages the feasibility check refused, and why
 
     def selected(self, family: int) -> set[int]:
         """Rows already selected in ``family``."""
@@ -67,7 +68,7 @@ def _tour_points(tour: list[tuple[Row, bool]]) -> tuple[np.ndarray, np.ndarray]:
     """(n, 3) start and end points of the tour's rows in flown direction."""
     if not tour:
         return np.zeros((0, 3)), np.zeros((0, 3))
-    se = np.array([[*r.start_xy, r.alt_m, *r.end_xy, r.alt_m] for r, _ in tour])
+    se = np.vstack([r.ends6 for r, _ in tour])
     rev = np.array([rv for _, rv in tour])[:, None]
     return np.where(rev, se[:, 3:], se[:, :3]), np.where(rev, se[:, :3], se[:, 3:])
 
@@ -133,6 +134,13 @@ def tour_cost(tour: list[tuple[Row, bool]], home_xy: np.ndarray, model: FlightMo
     return path, float(time)
 
 
+def height_detail(rows: list[Row], limits: ReacqLimits) -> str:
+    """Why a package breaks the height limits, in words."""
+    lo, hi = min(r.alt_m for r in rows), max(r.alt_m for r in rows)
+    return (f"strips at {lo:.1f}–{hi:.1f} m above home, limits {limits.min_height_m:.1f}–"
+            f"{limits.max_height_m:.1f} m")
+
+
 def check_feasible(rows: list[Row], sel: Selection, limits: ReacqLimits) -> tuple[str | None, list]:
     """(None, new tour) when adding ``rows`` stays inside the limits, else (the violated limit, [])."""
     if sel.images + sum(r.n_images for r in rows) > limits.max_images:
@@ -159,17 +167,22 @@ class Candidate:
 
 
 def greedy_select(candidates: list[Candidate], families: list[Family], sel: Selection, limits: ReacqLimits,
-                  gain: Callable[[Candidate, list[int]], float], accept: Callable[[Candidate, list[int]], None],
+                  gain: Callable[[Candidate, list[int]], float],
+                  accept: Callable[[Candidate, list[int]], Iterable[int] | None],
                   stage: str, max_steps: int = 100000) -> int:
-    """Accept feasible packages by best gain per added image until no gain is left; returns the count."""
-    by_task: dict[int, list[int]] = {}
+    """Accept feasible packages by best gain per added image until no gain is left; returns the count.
+
+    ``accept`` returns the families whose gains the accepted package changed (None: all of them);
+    only their packages are re-scored. Refused packages are recorded in ``sel.rejected`` with the reason.
+    """
+    by_family: dict[int, list[int]] = {}
     for i, c in enumerate(candidates):
-        by_task.setdefault(c.task, []).append(i)
+        by_family.setdefault(c.family, []).append(i)
     ratio = np.full(len(candidates), -np.inf)
-    dirty, accepted = set(by_task), 0
+    dirty, accepted = set(by_family), 0
     for _ in range(max_steps):
-        for t in dirty:
-            for i in by_task[t]:
+        for f in dirty:
+            for i in by_family.get(f, []):
                 c = candidates[i]
                 eff = effective_rows(c.lo, c.hi, sel.selected(c.family))
                 n = sum(families[c.family].rows[r].n_images for r in eff)
@@ -183,11 +196,15 @@ def greedy_select(candidates: list[Candidate], families: list[Family], sel: Sele
         rows = [families[c.family].rows[r] for r in eff]
         reason, tour = check_feasible(rows, sel, limits)
         if reason is not None:
+            if not any(r["family"] == c.family and r["rows"] == eff and r["reason"] == reason for r in sel.rejected):
+                sel.rejected.append({"stage": stage, "family": c.family, "task": c.task, "rows": eff, "reason": reason,
+                                     "detail": height_detail(rows, limits) if reason == "height" else ""})
             ratio[best] = -np.inf
             continue
         sel.log.append({"stage": stage, "family": c.family, "task": c.task, "rows": eff,
                         "images": sum(r.n_images for r in rows), "gain_per_image": round(float(ratio[best]), 6)})
         sel.add(rows, tour)
-        accept(c, eff)
-        dirty, accepted = {c.task}, accepted + 1
+        changed = accept(c, eff)
+        dirty = set(by_family) if changed is None else {c.family, *changed}
+        accepted += 1
     return accepted

@@ -9,7 +9,8 @@ import numpy as np
 from ofs_mission.mission import Mission
 from ofs_mission.plotting import finish_map_png, plot_home
 from ofs_mission.reacq.config import ReacqConfig, ReacqLimits
-from ofs_mission.reacq.grouping import DIRECTION_BINS
+from ofs_mission.reacq.coverage import N_DIRECTIONS
+from ofs_mission.reacq.grouping import DIRECTIONS
 from ofs_mission.reacq.metrics import directional_support
 from ofs_mission.reacq.package_select import tour_cost
 from ofs_mission.reacq.support import sample_support
@@ -27,49 +28,61 @@ def _r(x: float, nd: int = 4) -> float:
 
 def support_summary(state: PlanState, cfg: ReacqConfig) -> dict[str, Any]:
     """Error-weighted mean best-pair (and directional) support of the target samples, before and after."""
-    w_all, before, after, d_before, d_after = [], [], [], [], []
-    n_samples = sum(len(tt.pts) for tt in state.tables.values())
-    directional = n_samples <= DIRECTIONAL_MAX_SAMPLES
-    for t, tt in state.tables.items():
-        w_all.append(tt.w)
-        before.append(state.support_before[t])
-        after.append(sample_support(tt))
-        if directional:
-            hq0, hu0 = state.history_before[t]
-            args = (cfg.stereo_min_deg, cfg.stereo_max_deg, cfg.kernel_sigma_deg)
-            d_before.append(directional_support(hq0, hu0, tt.normals, *args))
-            d_after.append(directional_support(tt.hq, tt.hu, tt.normals, *args))
-    w = np.concatenate(w_all)
-    out = {"best_pair_before": _r(np.average(np.concatenate(before), weights=w)),
-           "best_pair_after": _r(np.average(np.concatenate(after), weights=w))}
-    if directional:
-        out["directional_before"] = _r(np.average(np.concatenate(d_before), weights=w))
-        out["directional_after"] = _r(np.average(np.concatenate(d_after), weights=w))
+    st = state.tables
+    w = st.w
+    out = {"best_pair_before": _r(np.average(state.support_before, weights=w)),
+           "best_pair_after": _r(np.average(sample_support(st), weights=w))}
+    if len(st.pts) <= DIRECTIONAL_MAX_SAMPLES:
+        hq0, hu0 = state.history_before
+        args = (cfg.stereo_min_deg, cfg.stereo_max_deg, cfg.kernel_sigma_deg)
+        out["directional_before"] = _r(np.average(directional_support(hq0, hu0, st.normals, *args), weights=w))
+        out["directional_after"] = _r(np.average(directional_support(st.hq, st.hu, st.normals, *args), weights=w))
     return out
 
 
 def _coverage_groups(state: PlanState) -> list[dict[str, Any]]:
+    """Per region–direction group: its targets, covered weight, and the accepted packages that covered it."""
+    cs, log = state.coverage, state.selection.log
+    fractions = cs.group_fractions()
+    fams = state.families
     rows = []
-    for t, cs in state.coverage.items():
-        for g, frac in cs.group_fractions().items():
-            rows.append({"task": t, "direction": DIRECTION_BINS[g], "covered_weight_fraction": _r(frac),
-                         "satisfied": frac >= cs.group_weight_fraction - 1e-9})
+    for g in sorted(set(int(x) for x in cs.group)):
+        members = np.flatnonzero(cs.group == g).tolist()
+        by = sorted({cs.covered_by[i] for i in members if i in cs.covered_by})
+        frac = fractions.get(g)
+        rows.append({
+            "task": g // N_DIRECTIONS, "direction": DIRECTIONS[g % N_DIRECTIONS], "targets": int(len(members)),
+            "with_candidates": int(np.count_nonzero(cs.best[members] > 0)),
+            "covered_weight_fraction": None if frac is None else _r(frac),
+            "satisfied": None if frac is None else frac >= cs.group_weight_fraction - 1e-9,
+            "covered_by": [{"package": k, "family": log[k]["family"], "task": log[k]["task"],
+                            "direction": fams[log[k]["family"]].direction, "rows": log[k]["rows"]} for k in by],
+        })
     return rows
 
 
 def _targets(state: PlanState) -> list[dict[str, Any]]:
+    st, cs = state.tables, state.coverage
+    after = sample_support(st)
+    covered = cs.covered()
     out = []
-    for t, tt in state.tables.items():
-        cs, after = state.coverage[t], sample_support(tt)
-        covered = cs.covered()
-        for p in np.flatnonzero(tt.centre):
-            k = int(tt.target[p])
-            out.append({"id": state.target_ids[k], "task": t, "error": _r(state.targets["error"][k]),
-                        "enu_m": [_r(v, 3) for v in state.targets["pos"][k]],
-                        "best_candidate_score": _r(cs.best[p]), "selected_score": _r(cs.selected[p]),
-                        "covered": bool(covered[p]), "support_before": _r(state.support_before[t][p]),
-                        "support_after": _r(after[p])})
+    for p in np.flatnonzero(st.centre):
+        k = int(st.target[p])
+        items = np.flatnonzero(cs.target == k)
+        out.append({"id": state.target_ids[k], "task": int(state.target_task[k]),
+                    "error": _r(state.targets["error"][k]), "enu_m": [_r(v, 3) for v in state.targets["pos"][k]],
+                    "principal_directions": [DIRECTIONS[int(cs.group[i]) % N_DIRECTIONS] for i in items],
+                    "covered_directions": [DIRECTIONS[int(cs.group[i]) % N_DIRECTIONS] for i in items if covered[i]],
+                    "support_before": _r(state.support_before[p]), "support_after": _r(after[p])})
     return out
+
+
+def _rejections(state: PlanState) -> dict[str, Any]:
+    rej = state.selection.rejected
+    counts: dict[str, int] = {}
+    for r in rej:
+        counts[r["reason"]] = counts.get(r["reason"], 0) + 1
+    return {"counts": counts, "height": [r for r in rej if r["reason"] == "height"][:50]}
 
 
 def build_report(state: PlanState, mission: Mission, limits: ReacqLimits, cfg: ReacqConfig) -> dict[str, Any]:
@@ -88,7 +101,7 @@ def build_report(state: PlanState, mission: Mission, limits: ReacqLimits, cfg: R
         "limits": limits.to_dict(), "config": cfg.to_dict(),
         "selection": {"strips": len(mission.legs), "images": s.image_count,
                       "coverage_packages": stages.count("coverage"), "support_packages": stages.count("support"),
-                      "accepted": sel.log},
+                      "accepted": sel.log, "rejected": _rejections(state)},
         "mission": {"image_count": s.image_count, "path_length_m": s.path_length_m,
                     "flight_time_s": s.flight_time_s, "sortie_count": s.sortie_count},
         "estimate": {"path_length_m": _r(est_path, 2), "flight_time_s": _r(est_time, 2)},
@@ -96,6 +109,9 @@ def build_report(state: PlanState, mission: Mission, limits: ReacqLimits, cfg: R
                        "max_path_m": s.path_length_m <= limits.max_path_m,
                        "max_time_s": s.flight_time_s <= limits.max_time_s},
         "coverage": _coverage_groups(state),
+        "candidate_families": {"extra_families": cfg.extra_families,
+                               "by_source": {k: sum(1 for f in state.families if f.source == k)
+                                             for k in dict.fromkeys(f.source for f in state.families)}},
         "support": support_summary(state, cfg),
         "tasks": [{"index": t.index, "kind": t.kind, "targets": int(len(t.targets)), "extent_m": _r(t.extent_m, 2)}
                   for t in state.tasks],

@@ -10,6 +10,7 @@ before the last ``tolerance`` metres (half a splat: coplanar neighbours are only
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,7 +18,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ofs_mission.errors import ReacquisitionError
-from ofs_mission.fileio import atomic_write_bytes
+from ofs_mission.fileio import atomic_write_bytes, native_output_to_log
 
 
 @dataclass(frozen=True)
@@ -42,7 +43,8 @@ def load_surface(path: str | Path) -> SurfaceSamples:
     path = Path(path)
     if not path.is_file():
         raise ReacquisitionError(f"{path}: no such surface sample file")
-    pcd = o3d.io.read_point_cloud(str(path))  # type: ignore[arg-type]
+    with native_output_to_log(logging.getLogger(__name__)):  # RPly/Open3D print parse errors on stderr
+        pcd = o3d.io.read_point_cloud(str(path))  # type: ignore[arg-type]
     pts = np.asarray(pcd.points, dtype=float)
     if len(pts) == 0:
         raise ReacquisitionError(f"{path}: no points read (a PLY point cloud with normals is expected)")

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from ofs_mission.errors import TargetsFormatError
-from ofs_mission.fileio import atomic_write_text, read_json
+from ofs_mission.fileio import atomic_write_text, read_json, strict_json_dumps
 from ofs_mission.geo.frame import LocalFrame
 
 SCHEMA = "ofs.targets/1"
@@ -123,7 +123,7 @@ def region_arrays(regions: tuple[Region, ...] | list[Region]) -> dict[str, np.nd
 
 def save_targets(targets: TargetSet, path: str | Path) -> None:
     """Write the targets JSON atomically."""
-    atomic_write_text(Path(path), json.dumps(targets.to_dict(), indent=1) + "\n")
+    atomic_write_text(Path(path), strict_json_dumps(targets.to_dict(), indent=1) + "\n")
 
 
 def load_targets(path: str | Path) -> TargetSet:

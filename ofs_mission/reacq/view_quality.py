@@ -6,6 +6,7 @@ Stereo support of a view pair at a sample = √(q_a q_b) × R(angle), with R the
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Protocol
@@ -55,12 +56,21 @@ class Views:
 
 
 def fov_score(views: Views, pts: np.ndarray) -> np.ndarray:
-    """(V, P): 1 well inside the image, ramping to 0 at its border; 0 behind the camera."""
-    d = pts[None, :, :] - views.pos[:, None, :]
-    z = np.einsum("vpc,vc->vp", d, views.fwd)
+    """(V, P): 1 well inside the image, ramping to 0 at its border; 0 behind the camera.
+
+    Camera-frame coordinates come from three (P, 3) × (3, V) products, not a (V, P, 3) difference array.
+    """
+    pts_t = np.ascontiguousarray(pts.T)
+
+    def axis(a: np.ndarray) -> np.ndarray:
+        out = a @ pts_t  # (V, P)
+        out -= np.einsum("vc,vc->v", views.pos, a)[:, None]
+        return out
+
+    z = axis(views.fwd)
     safe = np.where(z > 1e-6, z, 1.0)
-    x = np.abs(np.einsum("vpc,vc->vp", d, views.right)) / (safe * views.tan_half_w[:, None])
-    y = np.abs(np.einsum("vpc,vc->vp", d, views.up)) / (safe * views.tan_half_h[:, None])
+    x = np.abs(axis(views.right)) / (safe * views.tan_half_w[:, None])
+    y = np.abs(axis(views.up)) / (safe * views.tan_half_h[:, None])
     return np.where(z > 1e-6, np.clip((1.0 - np.maximum(x, y)) / FOV_MARGIN, 0.0, 1.0), 0.0)
 
 
@@ -81,16 +91,79 @@ def distance_score(dist: np.ndarray, ref_m: float, max_m: float) -> np.ndarray:
 def view_quality(views: Views, pts: np.ndarray, normals: np.ndarray, confidence: np.ndarray, ref_m: float,
                  max_m: float, occluder: Occluder | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(q (V, P), unit directions sample → camera (V, P, 3)); occlusion rays only where q > 0."""
+    q = view_quality_q(views, pts, normals, confidence, ref_m, max_m, occluder)
+    return q, directions(views, pts)
+
+
+def directions(views: Views, pts: np.ndarray) -> np.ndarray:
+    """(V, P, 3) unit directions sample → camera."""
     vec = views.pos[:, None, :] - pts[None, :, :]
-    dist = np.linalg.norm(vec, axis=2)
-    dirs = vec / np.maximum(dist, 1e-9)[..., None]
-    q = fov_score(views, pts) * incidence_score(dirs, normals, confidence) * distance_score(dist, ref_m, max_m)
+    return vec / np.maximum(np.linalg.norm(vec, axis=2), 1e-9)[..., None]
+
+
+CELL_M = 32.0  # culling cells of visible_pairs
+DENSE_PAIRS = 200_000  # up to this many view–sample pairs, visible_pairs tests them all
+
+
+def visible_pairs(views: Views, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(view idx, sample idx, fov score) of every pair with ``fov_score`` > 0, without the dense (V, P) table.
+
+    Samples are binned in ``CELL_M`` cells; a cell is tested only when its bounding sphere meets the
+    view's frustum (signed distances to the four side planes and the image plane), so a view costs
+    what it sees, not what the scene holds.
+    """
+    empty = np.zeros(0, int)
+    if len(views) == 0 or len(pts) == 0:
+        return empty, empty, np.zeros(0)
+    if len(views) * len(pts) <= DENSE_PAIRS:  # small tables: the dense test is cheaper than binning
+        dense = fov_score(views, pts)
+        vi, pi = np.nonzero(dense)
+        return vi, pi, dense[vi, pi]
+    keys, inv = np.unique(np.floor(pts / CELL_M).astype(np.int64), axis=0, return_inverse=True)
+    inv = inv.ravel()
+    rad = CELL_M * math.sqrt(3.0) / 2.0
+    c = (keys + 0.5) * CELL_M  # (C, 3) cell centres
+    rel = c[None, :, :] - views.pos[:, None, :]  # (V, C, 3)
+    z = np.einsum("vcd,vd->vc", rel, views.fwd)
+    x = np.abs(np.einsum("vcd,vd->vc", rel, views.right))
+    y = np.abs(np.einsum("vcd,vd->vc", rel, views.up))
+    tw, th = views.tan_half_w[:, None], views.tan_half_h[:, None]
+    ok = (z > -rad) & ((x - tw * z) <= rad * np.sqrt(1 + tw * tw)) & ((y - th * z) <= rad * np.sqrt(1 + th * th))
+    vv, cc = np.nonzero(ok)
+    order = np.argsort(inv, kind="stable")
+    count = np.bincount(inv, minlength=len(keys))
+    start = np.concatenate([[0], np.cumsum(count)[:-1]])
+    n = count[cc]
+    vi = np.repeat(vv, n)
+    pi = order[np.repeat(start[cc] - np.concatenate([[0], np.cumsum(n)[:-1]]), n) + np.arange(int(n.sum()))]
+    d = pts[pi] - views.pos[vi]
+    zz = np.einsum("nc,nc->n", d, views.fwd[vi])
+    safe = np.where(zz > 1e-6, zz, 1.0)
+    xx = np.abs(np.einsum("nc,nc->n", d, views.right[vi])) / (safe * views.tan_half_w[vi])
+    yy = np.abs(np.einsum("nc,nc->n", d, views.up[vi])) / (safe * views.tan_half_h[vi])
+    fov = np.where(zz > 1e-6, np.clip((1.0 - np.maximum(xx, yy)) / FOV_MARGIN, 0.0, 1.0), 0.0)
+    keep = fov > 0
+    return vi[keep], pi[keep], fov[keep]
+
+
+def view_quality_q(views: Views, pts: np.ndarray, normals: np.ndarray, confidence: np.ndarray, ref_m: float,
+                   max_m: float, occluder: Occluder | None = None) -> np.ndarray:
+    """(V, P) view quality; incidence, distance and occlusion are evaluated only inside the images."""
+    vi, pi, fov = visible_pairs(views, pts)
+    q = np.zeros((len(views), len(pts)))
+    if len(vi) == 0:
+        return q
+    vec = views.pos[vi] - pts[pi]
+    dist = np.linalg.norm(vec, axis=1)
+    cos = np.einsum("nc,nc->n", vec, normals[pi]) / np.maximum(dist, 1e-9)
+    inc = 1.0 - confidence[pi] * (1.0 - np.maximum(cos, 0.0))
+    val = fov * inc * distance_score(dist, ref_m, max_m)
     if occluder is not None:
-        vi, pi = np.nonzero(q > 0)
-        if len(vi):
-            free = occluder.visible(views.pos[vi], pts[pi])
-            q[vi[~free], pi[~free]] = 0.0
-    return q, dirs
+        hit = np.flatnonzero(val > 0)
+        if len(hit):
+            val[hit[~occluder.visible(views.pos[vi[hit]], pts[pi[hit]])]] = 0.0
+    q[vi, pi] = val
+    return q
 
 
 def angular_response(angle: np.ndarray | float, lo_deg: float = 8.0, hi_deg: float = 60.0) -> np.ndarray:

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import logging
 import threading
+from collections.abc import Sequence
 from contextlib import asynccontextmanager
 from typing import Any
 
 from fastapi import Depends, FastAPI, HTTPException, Request
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from ofs_mission.errors import OfsError
@@ -15,8 +17,8 @@ from ofs_mission.mission import Mission, load_mission
 from ofs_mission.service.auth import COOKIE_NAME, bearer_from_header, load_or_create_token, token_matches
 from ofs_mission.service.config import ServiceConfig
 from ofs_mission.service.jobs import JobRunner
-from ofs_mission.service.limits import BodyLimitMiddleware
-from ofs_mission.service.storage import Store
+from ofs_mission.service.limits import RequestGuardMiddleware
+from ofs_mission.service.storage import Store, private_dir
 
 log = logging.getLogger(__name__)
 API_VERSION = "v1"
@@ -27,7 +29,7 @@ class ServiceState:
 
     def __init__(self, config: ServiceConfig) -> None:
         self.config = config
-        config.data_dir.mkdir(parents=True, exist_ok=True)
+        private_dir(config.data_dir)
         self.token, self.token_created = load_or_create_token(config.token_path)
         self.store = Store(config.data_dir)
         self.recovered = self.store.recover()
@@ -99,11 +101,39 @@ def create_app(config: ServiceConfig) -> FastAPI:
     async def ofs_error(request: Request, exc: OfsError) -> JSONResponse:
         return JSONResponse({"detail": str(exc)}, status_code=422)
 
+    @app.exception_handler(RequestValidationError)
+    async def invalid_request(request: Request, exc: RequestValidationError) -> JSONResponse:
+        return JSONResponse({"detail": validation_message(exc.errors())}, status_code=422)
+
     def limit_for(path: str) -> int:
         return config.max_upload_bytes if path.endswith("/captures") else config.max_json_bytes
 
-    app.add_middleware(BodyLimitMiddleware, limit_for=limit_for)
+    def authorized(scope: dict[str, Any]) -> bool:
+        header = dict(scope.get("headers") or []).get(b"authorization", b"").decode("latin-1")
+        return token_matches(state.token, bearer_from_header(header))
+
+    def needs_token(path: str) -> bool:
+        return path.startswith(f"/{API_VERSION}/") and path != f"/{API_VERSION}/health"
+
+    app.add_middleware(RequestGuardMiddleware, authorized=authorized, needs_token=needs_token,
+                       limit_for=limit_for, read_timeout_s=config.read_timeout_s)
     return app
+
+
+def validation_message(errors: Sequence[Any]) -> str:
+    """One readable line for pydantic's errors, without echoing the input (it may be NaN, or huge)."""
+    parts = []
+    for err in list(errors)[:3]:
+        if err.get("type") == "json_invalid":
+            parts.append(f"the body is not valid JSON ({(err.get('ctx') or {}).get('error', 'cannot parse')})")
+            continue
+        where = ".".join(str(p) for p in err.get("loc", ()) if p != "body") or "body"
+        if where == "body" and err.get("type") in ("model_attributes_type", "dict_type"):
+            parts.append("the body must be a JSON object (Content-Type: application/json)")
+            continue
+        parts.append(f"{where}: {err.get('msg', 'invalid')}")
+    more = f" (and {len(errors) - 3} more)" if len(errors) > 3 else ""
+    return "; ".join(parts) + more
 
 
 def _add_docs(app: FastAPI) -> None:

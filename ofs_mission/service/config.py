@@ -19,6 +19,7 @@ class ServiceConfig:
     max_json_bytes: int = 4 * MIB  # survey requests (GeoJSON areas) and job parameters
     max_metadata_bytes: int = 64 * 1024
     job_workers: int = 1
+    read_timeout_s: float = 30.0  # silence after which a half-sent request or idle connection is closed
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "data_dir", Path(self.data_dir))

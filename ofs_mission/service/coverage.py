@@ -2,11 +2,11 @@
 
 From each received record's GPS position, barometric height and gimbal pitch/yaw the image footprint
 is projected onto the ground (flat ground at home height, as the planner assumes). Per view direction
-that gives the realised front overlap (consecutive photos of a strip), the realised side overlap
-(neighbouring strips), with the footprint extents measured on the planner's track axes exactly as the
-dry run measures them (``sitl.dryrun_overlap``), so a perfectly received plan realises exactly the
-requested overlap; and the gaps: the parts of the area that fewer than ``min_views`` received
-images of that direction see (counted on a grid of at most ``MAX_CELLS`` cells).
+that gives the realised front overlap (consecutive photos of a strip) and side overlap (each photo
+against the neighbouring strip's footprints), measured on those footprint polygons as the dry run
+measures them (``geo.overlap``), not with the planner's spacing rule: a perfectly received plan realises
+the requested overlap at nadir and at least it for obliques; and the gaps: the parts of the area that
+fewer than ``min_views`` received images of that direction see (on a grid of at most ``MAX_CELLS`` cells).
 """
 
 from __future__ import annotations
@@ -24,9 +24,10 @@ from ofs_mission.captures import CaptureRecord
 from ofs_mission.errors import GeometryError
 from ofs_mission.geo.area import json_lists
 from ofs_mission.geo.footprint import compute_footprint
+from ofs_mission.geo.overlap import GroundShot, front_overlaps, side_overlaps
 from ofs_mission.geo.strips import track_axes
 from ofs_mission.mission import Leg, Mission
-from ofs_mission.sitl.dryrun_overlap import footprint_extent_m, track_azimuth_deg
+from ofs_mission.sitl.dryrun_overlap import track_azimuth_deg
 
 DEFAULT_MIN_GAP_M2 = 25.0  # smaller holes are not worth a flight
 DEFAULT_MIN_VIEWS = 2  # a ground point needs two images of a direction to be triangulated from it
@@ -43,8 +44,11 @@ class Shot:
     leg: Leg
     xy: np.ndarray
     footprint: Polygon
-    along_m: float  # footprint extent along the track, as the planner measures it
-    across_m: float
+    centre: np.ndarray  # where the optical axis meets the ground
+
+    @property
+    def ground(self) -> GroundShot:
+        return GroundShot(polygon=self.footprint, centre=self.centre)
 
 
 def coverage_job(ctx: Any) -> dict[str, Any]:
@@ -117,14 +121,12 @@ def _shots(mission: Mission, records: Any) -> tuple[list[Shot], list[dict[str, s
         except GeometryError as exc:
             unusable.append({"id": rec.id, "reason": str(exc)})
             continue
-        along, across = footprint_extent_m(mission.camera, rec.alt_rel_m, rec.gimbal_pitch_deg,
-                                           rec.gimbal_yaw_deg, track_azimuth_deg(mission, leg))
-        shots.append(Shot(rec, leg, pos, shapely.affinity.translate(fp.polygon, pos[0], pos[1]), along, across))
+        shots.append(Shot(rec, leg, pos, shapely.affinity.translate(fp.polygon, pos[0], pos[1]), pos + fp.centre_m))
     return shots, unusable
 
 
 def _front_overlaps(shots: list[Shot], mission: Mission) -> list[float]:
-    """1 − spacing / along-track footprint for consecutive received photos of each strip."""
+    """Front overlap of consecutive received photos of each strip, on their footprint polygons."""
     out = []
     for leg_index in sorted({s.leg.index for s in shots}):
         mine = [s for s in shots if s.leg.index == leg_index]
@@ -132,24 +134,28 @@ def _front_overlaps(shots: list[Shot], mission: Mission) -> list[float]:
             continue
         u, _ = track_axes(track_azimuth_deg(mission, mine[0].leg))
         mine.sort(key=lambda s: float(np.dot(s.xy, u)))
-        for a, b in pairwise(mine):
-            spacing = float(np.dot(b.xy - a.xy, u))
-            out.append(1.0 - spacing / (0.5 * (a.along_m + b.along_m)))
+        out += front_overlaps([s.ground for s in mine], u)
     return out
 
 
 def _side_overlaps(legs: list[Leg], shots: list[Shot], mission: Mission) -> list[float]:
-    """1 − strip distance / across-track footprint between neighbouring received strips."""
+    """Worst side overlap between neighbouring received strips (each photo against the other strip's
+    footprints, both ways), on their footprint polygons."""
     if not legs or not shots:
         return []
-    _, normal = track_axes(track_azimuth_deg(mission, legs[0]))
-    offsets, widths = {}, {}
+    along, normal = track_axes(track_azimuth_deg(mission, legs[0]))
+    strips: dict[int, list[GroundShot]] = {}
+    offsets: dict[int, float] = {}
     for leg_index in {s.leg.index for s in shots}:
         mine = [s for s in shots if s.leg.index == leg_index]
+        strips[leg_index] = [s.ground for s in mine]
         offsets[leg_index] = float(np.mean([np.dot(s.xy, normal) for s in mine]))
-        widths[leg_index] = float(np.median([s.across_m for s in mine]))
     order = sorted(offsets, key=offsets.get)  # type: ignore[arg-type]
-    return [1.0 - abs(offsets[b] - offsets[a]) / (0.5 * (widths[a] + widths[b])) for a, b in pairwise(order)]
+    out = []
+    for a, b in pairwise(order):
+        pair = side_overlaps(strips[a], strips[b], along, normal) + side_overlaps(strips[b], strips[a], along, normal)
+        out += [min(pair)] if pair else []
+    return out
 
 
 def _gaps(area: Any, shots: list[Shot], min_views: int, min_gap_m2: float) -> Any:

@@ -46,6 +46,39 @@ JOB_KINDS: dict[str, JobFunction] = {
 }
 
 
+@dataclass(frozen=True)
+class Param:
+    """One job parameter: its type and inclusive range, checked when the job is submitted."""
+
+    kind: type
+    low: float
+    high: float
+
+
+# name → its parameters; a job whose parameters break these is refused (422), not run into a traceback.
+JOB_PARAMS: dict[str, dict[str, Param]] = {
+    "coverage": {"min_views": Param(int, 1, 100), "min_gap_m2": Param(float, 0.0, 1e8)},
+}
+
+
+def check_params(kind: str, params: dict[str, Any]) -> None:
+    """Raise ``ValueError`` naming the first unknown, mistyped or out-of-range parameter of a ``kind`` job."""
+    spec = JOB_PARAMS.get(kind)
+    if spec is None:
+        return
+    unknown = sorted(set(params) - set(spec))
+    if unknown:
+        raise ValueError(f"unknown {kind} job parameter(s) {', '.join(unknown)}; known: {', '.join(sorted(spec))}")
+    for name, value in params.items():
+        p = spec[name]
+        number = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if p.kind is int and not (isinstance(value, int) and not isinstance(value, bool)):
+            raise ValueError(f"{kind} job parameter {name} must be an integer, got {value!r:.60}")
+        if not (number and p.low <= value <= p.high):
+            raise ValueError(f"{kind} job parameter {name} must be a number in [{p.low:g}, {p.high:g}], "
+                             f"got {value!r:.60}")
+
+
 class JobRunner:
     """Runs queued jobs in worker threads and records their state and result in the store."""
 
@@ -58,9 +91,10 @@ class JobRunner:
         self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="ofs-job")
 
     def submit(self, survey_id: str, kind: str, params: dict[str, Any]) -> str:
-        """Queue a job and return its id; unknown kinds raise ``KeyError``."""
+        """Queue a job and return its id; unknown kinds raise ``KeyError``, bad parameters ``ValueError``."""
         if kind not in self.kinds:
             raise KeyError(kind)
+        check_params(kind, params)
         job_id = self.store.add_job(survey_id, kind, params)
         self._pool.submit(self._run, job_id, survey_id, kind, params)
         return job_id

@@ -26,6 +26,9 @@ from ofs_mission.service.storage import CAPTURE_ID
 
 log = logging.getLogger(__name__)
 router = APIRouter(tags=["captures"])
+EARLIEST_TIMESTAMP_S = 946_684_800.0  # 2000-01-01T00:00:00Z
+LATEST_TIMESTAMP_S = 4_102_444_800.0  # 2100-01-01T00:00:00Z
+MAX_IMAGE_SIDE_PX = 100_000
 UPLOAD_DOC = {"requestBody": {"required": True, "content": {"multipart/form-data": {"schema": {
     "type": "object", "required": ["metadata", "frame"],
     "properties": {"metadata": {"type": "string", "description": "one ofs.captures/1 record as JSON"},
@@ -88,11 +91,13 @@ def list_captures(survey_id: str, request: Request, sortie: int | None = None) -
 def _record(text: str | Any, mission: Any) -> Any:
     try:
         data = json.loads(text)
-    except (json.JSONDecodeError, TypeError) as exc:
-        raise HTTPException(422, f"metadata is not valid JSON ({exc})") from None
+    except (ValueError, TypeError, RecursionError) as exc:  # also too deep, or an integer of 5000 digits
+        raise HTTPException(422, f"metadata is not valid JSON ({str(exc)[:200]})") from None
     if isinstance(data, dict) and not (isinstance(data.get("id"), str) and CAPTURE_ID.match(data["id"])):
         raise HTTPException(422, "capture id must be 1-128 letters, digits, '.', '_' or '-', starting with a "
-                                 f"letter or digit; got {data.get('id')!r}")
+                                 f"letter or digit; got {data.get('id')!r:.80}")
+    if isinstance(data, dict):
+        _check_plausible(data)
     try:
         record = record_from_dict(data)
     except CaptureFormatError as exc:
@@ -102,6 +107,19 @@ def _record(text: str | Any, mission: Any) -> Any:
     if not 0 <= record.sortie < len(mission.sorties):
         raise HTTPException(422, f"capture {record.id!r}: sortie {record.sortie} is not in this survey's mission")
     return record
+
+
+def _check_plausible(data: dict[str, Any]) -> None:
+    """Bounds the record format leaves open but a phone never sends (a year-3e12 clock, a 1e30-pixel frame)."""
+    where = f"capture {data.get('id')!r}"
+    stamp = data.get("timestamp_s")
+    if isinstance(stamp, (int, float)) and not isinstance(stamp, bool) and not (
+            EARLIEST_TIMESTAMP_S <= stamp <= LATEST_TIMESTAMP_S):
+        raise HTTPException(422, f"{where}: timestamp_s = {stamp!r} is not a UNIX time between 2000 and 2100")
+    for name in ("width_px", "height_px"):
+        size = data.get(name)
+        if isinstance(size, int) and size > MAX_IMAGE_SIDE_PX:
+            raise HTTPException(422, f"{where}: {name} = {size} is over {MAX_IMAGE_SIDE_PX} px")
 
 
 def _check_image(content_type: str, data: bytes) -> None:

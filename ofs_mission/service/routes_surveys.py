@@ -2,28 +2,42 @@
 
 from __future__ import annotations
 
+import logging
+import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import fields, replace
 from typing import Any
 
 from fastapi import APIRouter, HTTPException, Request, Response
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
-from ofs_mission.errors import CameraError, PlanningError
+from ofs_mission.errors import CameraError, OfsError, PlanningError
 from ofs_mission.service.app import state_of
 
+log = logging.getLogger(__name__)
 router = APIRouter(tags=["surveys"])
+# inline camera fields that are divided by or must be physical (Camera checks the optics itself)
+POSITIVE_CAMERA_FIELDS = {"battery_wh", "max_yaw_rate_deg_s", "max_accel_m_s2", "climb_rate_m_s", "descent_rate_m_s",
+                          "flight_time_s", "max_speed_m_s", "max_waypoints"}
 NULLABLE = {"grid_angle_deg", "speed_m_s", "transit_speed_m_s"}  # None = automatic
 MEDIA_TYPES = {"dji-json": "application/json", "kmz": "application/vnd.google-earth.kmz",
                "plan": "application/json", "waypoints": "text/plain; charset=utf-8"}
 
 
-class HomeIn(BaseModel):
+class Strict(BaseModel):
+    """Request models refuse NaN and ±Infinity (not JSON, no planner input) and unknown keys (typos)."""
+
+    model_config = ConfigDict(allow_inf_nan=False, extra="forbid")
+
+
+class HomeIn(Strict):
     lat_deg: float = Field(ge=-90, le=90)
     lon_deg: float = Field(ge=-180, le=180)
     alt_amsl_m: float = 0.0
 
 
-class SurveyIn(BaseModel):
+class SurveyIn(Strict):
     """A survey request: the same inputs as ``ofs plan``."""
 
     area: dict[str, Any] = Field(description="GeoJSON Polygon/MultiPolygon/Feature(Collection), WGS84")
@@ -34,7 +48,7 @@ class SurveyIn(BaseModel):
     max_area_km2: float = Field(5.0, gt=0, le=100)
 
 
-class JobIn(BaseModel):
+class JobIn(Strict):
     kind: str = "coverage"
     params: dict[str, Any] = Field(default_factory=dict)
 
@@ -47,11 +61,34 @@ def create_survey(body: SurveyIn, request: Request) -> dict[str, Any]:
     from ofs_mission.survey import plan_survey
 
     state = state_of(request)
-    area = load_area(body.area, body.max_area_km2)
-    home = Home(**body.home.model_dump()) if body.home else None
-    mission = replace(plan_survey(area, _camera(body.camera), _settings(body.settings), home), name=body.name)
-    survey_id = state.store.add_survey(body.name, mission.to_dict(), body.model_dump())
+    _finite(body.model_dump(), "the request")  # JSON allows no NaN, but Python's parser lets it through
+    with planning_input_errors():
+        area = load_area(body.area, body.max_area_km2)
+        home = Home(**body.home.model_dump()) if body.home else None
+        mission = replace(plan_survey(area, _camera(body.camera), _settings(body.settings), home), name=body.name)
+        mission_dict = mission.to_dict()
+        _finite(mission_dict, "the planned mission")
+    survey_id = state.store.add_survey(body.name, mission_dict, body.model_dump())
     return survey_view(request, survey_id)
+
+
+@contextmanager
+def planning_input_errors() -> Iterator[None]:
+    """Planning is a pure function of the request, so a Python error inside it is the request's fault: 422.
+
+    Our own errors (``OfsError``) keep their message; anything else is logged with its traceback (it
+    names a check the planner lacks) and answered with a readable line instead of a 500.
+    """
+    from shapely.errors import ShapelyError
+
+    try:
+        yield
+    except OfsError:
+        raise
+    except (ArithmeticError, ValueError, TypeError, AttributeError, KeyError, IndexError, RecursionError,
+            ShapelyError) as exc:
+        log.warning("survey request refused by an unchecked planner error", exc_info=True)
+        raise HTTPException(422, f"cannot plan this request: {type(exc).__name__}: {exc}"[:500]) from None
 
 
 @router.get("/surveys")
@@ -74,17 +111,19 @@ def get_mission(survey_id: str, request: Request) -> dict[str, Any]:
 
 @router.get("/surveys/{survey_id}/sorties/{sortie}/mission")
 def download_sortie(survey_id: str, sortie: int, request: Request, format: str = "dji-json") -> Response:
-    """One sortie in an adapter format: ``dji-json``, ``kmz``, ``plan`` or ``waypoints``."""
+    """One sortie (numbered from 1, as pilots count batteries) in ``dji-json``, ``kmz``, ``plan`` or ``waypoints``."""
     from ofs_mission.adapters.export import FORMATS, default_filename, export_mission, is_bundle
 
     mission = state_of(request).mission(survey_id)
     if format not in FORMATS:
         raise HTTPException(422, f"unknown format {format!r}; use one of {', '.join(FORMATS)}")
-    if not 0 <= sortie < len(mission.sorties):
-        raise HTTPException(404, f"sortie {sortie} does not exist (the mission has {len(mission.sorties)})")
-    data = export_mission(mission, format, sortie)
-    name = default_filename(mission, format, sortie)
-    media = "application/zip" if is_bundle(mission, format, sortie) else MEDIA_TYPES.get(format)
+    count = len(mission.sorties)
+    if not 1 <= sortie <= count:
+        raise HTTPException(404, f"sortie {sortie} of {count} does not exist (sorties are numbered 1…{count})")
+    index = sortie - 1
+    data = export_mission(mission, format, index)
+    name = default_filename(mission, format, index)
+    media = "application/zip" if is_bundle(mission, format, index) else MEDIA_TYPES.get(format)
     return Response(data, media_type=media or "application/octet-stream",
                     headers={"Content-Disposition": f'attachment; filename="{_safe(name)}"'})
 
@@ -105,6 +144,8 @@ def start_job(survey_id: str, body: JobIn, request: Request) -> dict[str, Any]:
         job_id = state.jobs.submit(survey_id, body.kind, body.params)
     except KeyError:
         raise HTTPException(422, f"unknown job kind {body.kind!r}; known: {', '.join(state.jobs.kinds)}") from None
+    except ValueError as exc:  # parameters the job would choke on
+        raise HTTPException(422, str(exc)) from None
     return {"id": job_id, "state": "queued", "kind": body.kind, "href": f"/v1/jobs/{job_id}"}
 
 
@@ -134,7 +175,7 @@ def survey_view(request: Request, survey_id: str) -> dict[str, Any]:
     return {**row, "summary": summary_dict(mission), "capture_count": state.store.capture_count(survey_id),
             "links": {"self": base, "mission": f"{base}/mission", "captures": f"{base}/captures",
                       "progress": f"{base}/progress", "jobs": f"{base}/jobs",
-                      "sorties": [f"{base}/sorties/{s.index}/mission?format=dji-json" for s in mission.sorties]}}
+                      "sorties": [f"{base}/sorties/{s.index + 1}/mission?format=dji-json" for s in mission.sorties]}}
 
 
 def progress_view(mission: Any, captures: list[Any]) -> dict[str, Any]:
@@ -146,10 +187,22 @@ def progress_view(mission: Any, captures: list[Any]) -> dict[str, Any]:
     for s in mission.sorties:
         received = sum(per_leg.get(i, 0) for i in s.leg_indices)
         done = sum(1 for i in s.leg_indices if per_leg.get(i, 0) >= mission.legs[i].photo_count)
-        sorties.append({"index": s.index, "planned_images": s.image_count, "received_images": received,
+        sorties.append({"index": s.index, "number": s.index + 1,
+                        "planned_images": s.image_count, "received_images": received,
                         "fraction": round(received / s.image_count, 4) if s.image_count else 1.0,
                         "legs_total": len(s.leg_indices), "legs_complete": done})
     return {"planned_images": mission.summary.image_count, "received_images": len(captures), "sorties": sorties}
+
+
+def _finite(value: Any, what: str) -> None:
+    """Refuse NaN/Infinity anywhere in ``value`` (a mission file with them is not JSON); no recursion limit."""
+    stack: list[tuple[str, Any]] = [("", value)]
+    while stack:
+        path, item = stack.pop()
+        if isinstance(item, float) and not math.isfinite(item):
+            raise PlanningError(f"{what} has a non-finite number at {path or 'top level'}")
+        children = item.items() if isinstance(item, dict) else enumerate(item) if isinstance(item, list) else ()
+        stack.extend((f"{path}.{key}" if path else str(key), child) for key, child in children)
 
 
 def _camera(spec: str | dict[str, Any]) -> Any:
@@ -158,6 +211,11 @@ def _camera(spec: str | dict[str, Any]) -> Any:
     from ofs_mission.geo.camera_profiles import PROFILES
 
     if isinstance(spec, dict):
+        for name in POSITIVE_CAMERA_FIELDS & set(spec):
+            value = spec[name]
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+                    and value > 0):
+                raise CameraError(f"camera profile: {name} must be a positive number, got {value!r:.60}")
         try:
             return Camera.from_dict(spec)
         except (TypeError, KeyError, ValueError) as exc:

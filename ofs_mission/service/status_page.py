@@ -61,7 +61,7 @@ def _body(request: Request, surveys: list[dict[str, Any]], chosen: dict[str, Any
     parts.append(f"<p id='received'>Received captures: <b id='received-count'>{len(captures)}</b> of "
                  f"{prog['planned_images']} planned</p>")
     parts.append(_svg(mission, captures, report))
-    rows = "".join(f"<tr><td>{s['index']}</td><td>{s['received_images']} / {s['planned_images']}</td>"
+    rows = "".join(f"<tr><td>{s['number']}</td><td>{s['received_images']} / {s['planned_images']}</td>"
                    f"<td>{s['legs_complete']} / {s['legs_total']}</td></tr>" for s in prog["sorties"])
     parts.append(f"<table><tr><th>sortie</th><th>images</th><th>strips complete</th></tr>{rows}</table>")
     parts.append(_coverage_table(report))

@@ -3,17 +3,21 @@
 A frame is written to a temp file, fsynced, renamed to a server-chosen name (its SHA-256), the
 directory fsynced, and only then its row committed. A process killed at any point therefore leaves
 either no capture row (and at worst an unreferenced file or a temp file, removed at the next start)
-or a whole one. No client-supplied string is ever used as a path.
+or a whole one. No client-supplied string is ever used as a path. Frames are shared by hash between
+capture ids; a file is unlinked only when no row and no in-flight request refers to it. Everything
+under DIR is private to its owner (0700 folders, 0600 files, the database and its WAL included).
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import os
 import re
 import secrets
 import shutil
 import sqlite3
+import stat
 import threading
 import time
 from dataclasses import dataclass
@@ -75,12 +79,19 @@ class Store:
     def __init__(self, data_dir: Path) -> None:
         self.data_dir = Path(data_dir)
         self.surveys_dir = self.data_dir / "surveys"
-        self.surveys_dir.mkdir(parents=True, exist_ok=True)
+        private_dir(self.data_dir)
+        private_dir(self.surveys_dir)
         self._lock = threading.Lock()
-        self._db = sqlite3.connect(self.data_dir / "ofs.db", check_same_thread=False, isolation_level=None)
+        self._pending: dict[tuple[str, str], int] = {}  # (survey, stored name) → requests storing it now
+        db_path = self.data_dir / "ofs.db"
+        os.close(os.open(db_path, os.O_WRONLY | os.O_CREAT, 0o600))  # SQLite gives its WAL and -shm this mode
+        self._db = sqlite3.connect(db_path, check_same_thread=False, isolation_level=None)
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=FULL")
         self._db.executescript(_SCHEMA)
+        for path in (db_path, *(db_path.with_name(db_path.name + end) for end in ("-wal", "-shm"))):
+            if path.exists() and _tighten(path, 0o600):  # a database made by an older version
+                log.warning("%s was readable by other users; made it 0600", path)
 
     def close(self) -> None:
         """Close the database connection."""
@@ -98,8 +109,10 @@ class Store:
         """Write the mission file, then commit the row; returns the new survey id."""
         survey_id = new_id()
         folder = self.survey_dir(survey_id)
-        (folder / "frames").mkdir(parents=True, exist_ok=True)
-        atomic_write_text(folder / "mission.json", json.dumps(mission_dict, indent=1) + "\n")
+        text = json.dumps(mission_dict, indent=1, allow_nan=False) + "\n"  # NaN is not JSON: refused before any file
+        private_dir(folder)
+        private_dir(folder / "frames")
+        atomic_write_text(folder / "mission.json", text, mode=0o600)
         with self._lock:
             self._db.execute("INSERT INTO surveys VALUES (?, ?, ?, ?)",
                              (survey_id, name, time.time(), json.dumps(request)))
@@ -163,21 +176,24 @@ class Store:
         if existing is not None:
             return existing, False
         stored_name = sha256 + suffix
-        frames = self.survey_dir(survey_id) / "frames"
-        target = frames / stored_name
-        if not target.exists():
-            durable_write(target, data)
-        now = time.time()
+        target = self.survey_dir(survey_id) / "frames" / stored_name
+        key = (survey_id, stored_name)
+        with self._lock:  # from here until the row is in (or given up) nobody may unlink the shared file
+            self._pending[key] = self._pending.get(key, 0) + 1
         try:
+            if not target.exists():
+                durable_write(target, data)
+            now = time.time()
             with self._lock:
                 cursor = self._db.execute(
                     "INSERT INTO captures (survey_id, capture_id, sortie, leg, sha256, meta_hash, meta_json, "
                     "stored_name, size_bytes, content_type, received_at) VALUES (?,?,?,?,?,?,?,?,?,?,?)",
                     (survey_id, capture_id, sortie, leg, sha256, meta_hash, json.dumps(metadata),
                      stored_name, len(data), content_type, now))
-        except sqlite3.IntegrityError:  # a concurrent request with the same id committed first
-            self._drop_if_unreferenced(survey_id, stored_name)
-            winner = self.get_capture(survey_id, capture_id)
+                self._release(key)
+        except BaseException as exc:  # lost the race for this id (IntegrityError) or failed to write
+            self._drop_if_unreferenced(key)
+            winner = self.get_capture(survey_id, capture_id) if isinstance(exc, sqlite3.IntegrityError) else None
             if winner is None:
                 raise
             return winner, False
@@ -185,8 +201,19 @@ class Store:
                              sha256=sha256, meta_hash=meta_hash, metadata=metadata, stored_name=stored_name,
                              size_bytes=len(data), content_type=content_type, received_at=now), True
 
-    def _drop_if_unreferenced(self, survey_id: str, stored_name: str) -> None:
+    def _release(self, key: tuple[str, str]) -> None:
+        """One in-flight store of ``key`` is over (call with the lock held)."""
+        left = self._pending.pop(key) - 1
+        if left:
+            self._pending[key] = left
+
+    def _drop_if_unreferenced(self, key: tuple[str, str]) -> None:
+        """Give up one in-flight store; unlink the file only if no row and no other request needs it."""
+        survey_id, stored_name = key
         with self._lock:
+            self._release(key)
+            if self._pending.get(key):
+                return  # another request found (or is writing) this very file and will commit a row for it
             used = self._db.execute("SELECT 1 FROM captures WHERE survey_id = ? AND stored_name = ?",
                                     (survey_id, stored_name)).fetchone()
             if used is None:
@@ -245,13 +272,17 @@ class Store:
                 shutil.rmtree(folder) if folder.is_dir() else folder.unlink()
                 counts["orphan_surveys"] += 1
                 continue
+            loose = int(_tighten(folder, 0o700))  # older versions left surveys readable by everyone
             for path in folder.rglob("*"):
+                loose += _tighten(path, 0o700 if path.is_dir() else 0o600)
                 if path.is_file() and path.name.endswith(".tmp"):
                     path.unlink()
                     counts["temp_files"] += 1
                 elif path.is_file() and path.parent.name == "frames" and (folder.name, path.name) not in referenced:
                     path.unlink()
                     counts["orphan_files"] += 1
+            if loose:
+                log.warning("%s: %d files or folders were open to other users; made them private", folder, loose)
         for seq, survey, name in rows:
             if not (self.surveys_dir / survey / "frames" / name).is_file():
                 with self._lock:
@@ -260,6 +291,21 @@ class Store:
         if any(counts.values()):
             log.warning("start-up recovery: %s", counts)
         return counts
+
+
+def private_dir(path: Path) -> None:
+    """Make ``path`` (and missing parents) a directory only its owner can enter: 0700, tightened if looser."""
+    path.mkdir(mode=0o700, parents=True, exist_ok=True)
+    if _tighten(path, 0o700):
+        log.warning("%s was open to other users; made it 0700", path)
+
+
+def _tighten(path: Path, mode: int) -> bool:
+    """Give ``path`` exactly ``mode`` when the group or others have any access; whether it had to."""
+    if stat.S_IMODE(path.stat().st_mode) & 0o077:
+        path.chmod(mode)
+        return True
+    return False
 
 
 def durable_write(path: Path, data: bytes) -> None:

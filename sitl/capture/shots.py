@@ -64,6 +64,22 @@ def shots_from_mission(mission: Mission) -> list[Shot]:
     return shots
 
 
+def central_shots(shots: list[Shot], frame: LocalFrame, count: int) -> list[Shot]:
+    """The ``count`` shots whose optical axis meets z = 0 nearest the frame origin (L∞), in flight order.
+
+    A compact, well-overlapping subset of a survey (all view directions over the same ground)."""
+    from ofs_mission.geo.footprint import camera_axes
+
+    xy = frame.to_local_array(np.array([[s.lon_deg, s.lat_deg] for s in shots], float).reshape(-1, 2))
+    ground = np.empty((len(shots), 2))
+    for i, s in enumerate(shots):
+        f = np.asarray(camera_axes(s.heading_deg, s.gimbal_pitch_deg)[0], float)
+        t = s.alt_rel_m / max(-f[2], 1e-3)
+        ground[i] = xy[i] + t * f[:2]
+    keep = np.sort(np.argsort(np.abs(ground).max(axis=1), kind="stable")[:count])
+    return [shots[i] for i in keep]
+
+
 def shots_from_flight(path: str | Path, mission: Mission) -> list[Shot]:
     """The ``event == "photo"`` rows of a dry-run flight log, matched to the mission's legs."""
     path = Path(path)

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import hashlib
 import io
-import json
 import logging
 import os
+import sys
 import zipfile
 from collections import deque
 from collections.abc import Callable, Iterator
@@ -26,7 +26,7 @@ import numpy as np
 
 from ofs_mission.captures import CaptureManifest, CaptureOrigin, CaptureRecord, save_captures
 from ofs_mission.errors import SceneError
-from ofs_mission.fileio import atomic_write_bytes, atomic_write_text
+from ofs_mission.fileio import atomic_write_bytes, atomic_write_text, strict_json_dumps
 from ofs_mission.mission import Mission
 from ofs_mission.sitl.capture.sensor import GnssError, PoseNoise, SensorModel, develop, image_motion_px
 from ofs_mission.sitl.capture.shots import Shot
@@ -125,10 +125,31 @@ def _render_all(jobs: list[tuple], scene: Scene, camera: PinholeCamera, options:
         finally:
             _WORKER.clear()
         return
+    with pool_context().Pool(workers, initializer=_init_worker, initargs=init) as pool:
+        yield from pool.imap(_render_job, jobs, chunksize=2)
+
+
+def pool_context() -> Any:
+    """``fork`` while this process has started no ray-casting scene and no numba thread pool, else ``spawn``.
+
+    Forked workers inherit open3d and the kernels already imported (spawned ones import them again,
+    about 1 CPU-s each, which a 2-core run of a few dozen images never wins back); forking a process
+    whose Embree/TBB or numba threads are running could deadlock the children, so then it spawns."""
     import multiprocessing as mp
 
-    with mp.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=init) as pool:
-        yield from pool.imap(_render_job, jobs, chunksize=2)
+    from ofs_mission.sitl.render.raycast import scenes_created
+
+    parallel = sys.modules.get("numba.np.ufunc.parallel")
+    busy = scenes_created() > 0 or bool(parallel is not None and getattr(parallel, "_is_initialized", False))
+    if busy or "fork" not in mp.get_all_start_methods():
+        return mp.get_context("spawn")
+    import open3d  # noqa: F401  (imported once here, inherited by every worker)
+
+    try:
+        import ofs_mission.sitl.render.kernels  # noqa: F401
+    except ImportError:
+        pass
+    return mp.get_context("fork")
 
 
 _WORKER: dict[str, Any] = {}
@@ -293,7 +314,7 @@ def _write_truth(truth_dir: Path, scene: Scene, camera: PinholeCamera, options: 
                           "sunlit": "bool"},
         "images": truths,
     }
-    atomic_write_text(truth_dir / "poses.json", json.dumps(doc, indent=1) + "\n")
+    atomic_write_text(truth_dir / "poses.json", strict_json_dumps(doc, indent=1) + "\n")
     if sheet:
         from PIL import Image
 

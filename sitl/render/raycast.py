@@ -16,10 +16,12 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ofs_mission.sitl.render import noise
 from ofs_mission.sitl.render.camera import CameraPose, PinholeCamera
 from ofs_mission.sitl.scene.materials import MATERIAL_COUNT, MATERIALS
 from ofs_mission.sitl.scene.mesh import TriMesh
 
+_SCENES = [0]  # ray-casting scenes built by this process (see ``scenes_created``)
 SKY_ZENITH = np.array([0.18, 0.32, 0.75], np.float32)
 SKY_HORIZON = np.array([0.62, 0.72, 0.90], np.float32)
 
@@ -71,6 +73,7 @@ class Renderer:
         self.backend = _pick_backend(backend)
         self.mesh = mesh
         self._scene = o3d.t.geometry.RaycastingScene(nthreads=threads)
+        _SCENES[0] += 1
         self._scene.add_triangles(
             o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.triangles.astype(np.uint32))
         )
@@ -82,12 +85,13 @@ class Renderer:
         for m in MATERIALS:
             tile_m[m.id], spec[m.id] = m.texture_m, m.specular
         self._specular = spec
-        # One gather per pixel fetches everything shading needs about its triangle.
+        self._noise_table, self._octaves = noise.material_table(), noise.octave_table()
+        # One gather per pixel (one 64-byte row) fetches everything shading needs about its triangle.
         uv = mesh.uvs.astype(np.float32)
         mat = mesh.material.astype(np.int64)
         self._attr = np.ascontiguousarray(np.column_stack([
             self._normals, uv[:, 0], uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0],
-            (textures.shape[1] / tile_m)[mat], spec[mat], mat.astype(np.float32),
+            (textures.shape[1] / tile_m)[mat], spec[mat], mat.astype(np.float32), tile_m[mat], mesh.tints(),
         ]).astype(np.float32))
 
     def render(self, camera: PinholeCamera, pose: CameraPose, lighting: Lighting,
@@ -153,15 +157,17 @@ class Renderer:
         tensor = self._o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, np.float32))
         return self._scene.test_occlusions(tensor, nthreads=self.threads).numpy().view(bool)
 
-    def shade(self, rays: np.ndarray, pixel_angle_rad: float | np.ndarray,
-              lighting: Lighting) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Radiance (N, 3), distance t, triangle id and sun visibility for (N, 6) rays (unit directions)."""
-        if self.backend == "numba":
-            return self._shade_numba(rays, pixel_angle_rad, lighting)
-        return self._shade_numpy(rays, pixel_angle_rad, lighting)
+    def shade(self, rays: np.ndarray, pixel_angle_rad: float | np.ndarray, lighting: Lighting,
+              detail: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Radiance (N, 3), distance t, triangle id and sun visibility for (N, 6) rays (unit directions).
 
-    def _shade_numba(self, rays: np.ndarray, pixel_angle_rad: float | np.ndarray,
-                     lighting: Lighting) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        ``detail`` False leaves out the aperiodic modulation (mirrored rays)."""
+        if self.backend == "numba":
+            return self._shade_numba(rays, pixel_angle_rad, lighting, detail)
+        return self._shade_numpy(rays, pixel_angle_rad, lighting, detail)
+
+    def _shade_numba(self, rays: np.ndarray, pixel_angle_rad: float | np.ndarray, lighting: Lighting,
+                     detail: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         from ofs_mission.sitl.render import kernels
 
         rays = np.ascontiguousarray(rays, np.float32)
@@ -184,16 +190,18 @@ class Renderer:
         out, vis = np.empty((n, 3), np.float32), np.empty(n, np.bool_)
         kernels.finish(t, tri, bary, rays, self._attr, normals, cos_v, cos_s, occluded, self._flat, self._offsets,
                        self._sizes, angle, sun, np.float32(lighting.sun_irradiance),
-                       np.float32(lighting.sky_irradiance), reflection, bool(spec.size), out, vis)
+                       np.float32(lighting.sky_irradiance), reflection, bool(spec.size), self._noise_table,
+                       self._octaves, detail, out, vis)
         return out, t, tri, vis
 
     def _mirrored(self, rays: np.ndarray, angle: float | np.ndarray, lighting: Lighting) -> np.ndarray:
-        """Radiance along (M, 6) mirrored rays (their pixel footprint doubles; no shadows, no further mirrors)."""
+        """Radiance along (M, 6) mirrored rays (their pixel footprint doubles; no shadows, no further mirrors,
+        no fine detail)."""
         secondary = replace(lighting, shadows=False, reflections=False)
-        return self.shade(rays, 2.0 * np.asarray(angle, np.float32), secondary)[0]
+        return self.shade(rays, 2.0 * np.asarray(angle, np.float32), secondary, detail=False)[0]
 
-    def _shade_numpy(self, rays: np.ndarray, pixel_angle_rad: float | np.ndarray,
-                     lighting: Lighting) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _shade_numpy(self, rays: np.ndarray, pixel_angle_rad: float | np.ndarray, lighting: Lighting,
+                     detail: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Plain numpy reference of the shading (the numba kernels must agree with it)."""
         t, tri, bary = self.cast(rays)
         hit_mask = tri >= 0
@@ -215,7 +223,7 @@ class Renderer:
         mat = attr[:, 11].astype(np.int32)
         angle = pixel_angle_rad[hit] if isinstance(pixel_angle_rad, np.ndarray) else pixel_angle_rad
         footprint = th * np.float32(angle) / np.maximum(cos_v, np.float32(0.25))
-        albedo = self._albedo(attr, bary[hit], mat, footprint)
+        albedo = self._albedo(attr, bary[hit], mat, footprint, detail)
         s = lighting.sun_direction.astype(np.float32)
         cos_s = np.maximum(_dot3(n, s), np.float32(0))
         vis = cos_s > 0
@@ -254,9 +262,14 @@ class Renderer:
         diffuse[spec] = mixed
         return diffuse
 
-    def _albedo(self, attr: np.ndarray, bary: np.ndarray, mat: np.ndarray, footprint_m: np.ndarray) -> np.ndarray:
-        """Trilinear mip-mapped texture lookup at the hits' interpolated UVs."""
+    def _albedo(self, attr: np.ndarray, bary: np.ndarray, mat: np.ndarray, footprint_m: np.ndarray,
+                detail: bool = True) -> np.ndarray:
+        """Trilinear mip-mapped structure lookup at the hits' interpolated UVs × aperiodic modulation × tint."""
         tc = attr[:, 3:5] + bary[:, 0:1] * attr[:, 5:7] + bary[:, 1:2] * attr[:, 7:9]
+        factor = attr[:, 13:16].copy()
+        if detail:
+            factor *= noise.modulation(tc[:, 0], tc[:, 1], attr[:, 12], footprint_m, mat, self._noise_table,
+                                       self._octaves)
         tc -= np.floor(tc)
         levels = len(self._sizes) - 1
         lod = np.log2(np.maximum(footprint_m * attr[:, 9], np.float32(1.0)))
@@ -266,13 +279,18 @@ class Renderer:
         l1 = np.minimum(l0 + 1, levels)
         a = self._texel(mat, tc, l0)
         a += frac * (self._texel(mat, tc, l1) - a)
-        return a
+        return a * factor
 
     def _texel(self, mat: np.ndarray, tc: np.ndarray, level: np.ndarray) -> np.ndarray:
         size = self._sizes[level]
         ix = np.minimum((tc[:, 0] * size).astype(np.int32), size - 1)
         iy = np.minimum((tc[:, 1] * size).astype(np.int32), size - 1)
         return np.take(self._flat, self._offsets[level] + (mat * size + iy) * size + ix, axis=0)
+
+
+def scenes_created() -> int:
+    """How many ray-casting scenes this process has built (their thread pools make ``fork`` unsafe)."""
+    return _SCENES[0]
 
 
 def _dot3(v: np.ndarray, s: np.ndarray) -> np.ndarray:

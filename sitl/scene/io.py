@@ -4,9 +4,9 @@ Layout of SCENE_DIR::
 
     scene.json            ofs.scene/1 metadata: anchor, materials, buildings, trees, water, hash
     area.geojson          the scene square, ready for ``ofs plan``
-    mesh.npz              authoritative mesh (vertices, triangles, per-corner UVs, material ids) + textures
+    mesh.npz              authoritative mesh (vertices, triangles, per-corner UVs, material ids, tints) + tiles
     scene.obj, scene.mtl  the same mesh for viewers (one material per texture, repeating UVs)
-    textures/<name>.png   one tileable texture per material (sRGB)
+    textures/<name>.png   one structure tile per material (sRGB; the renderer's aperiodic noise is not in it)
     surface_samples.ply   area-uniform visible-surface points with normals (colour = material albedo)
     surface_samples.npz   the same points with material and triangle ids
     preview.png           top-down render
@@ -41,7 +41,7 @@ def write_scene(scene: Scene, out_dir: Path, sample_spacing_m: float = 1.0, prev
     step("mesh")
     atomic_write_bytes(paths["mesh.npz"], _npz(vertices=scene.mesh.vertices, triangles=scene.mesh.triangles,
                                                 uvs=scene.mesh.uvs, material=scene.mesh.material,
-                                                textures=scene.textures))
+                                                tint=scene.mesh.tints(), textures=scene.textures))
     step("textures + OBJ")
     _write_obj(scene, out_dir)
     step("surface samples")
@@ -74,7 +74,8 @@ def load_scene(scene_dir: str | Path, verify: bool = False) -> Scene:
         raise SceneError(f"{scene_dir / 'scene.json'}: not an {SCENE_SCHEMA} scene")
     try:
         with np.load(scene_dir / "mesh.npz") as z:
-            mesh = TriMesh(vertices=z["vertices"], triangles=z["triangles"], uvs=z["uvs"], material=z["material"])
+            mesh = TriMesh(vertices=z["vertices"], triangles=z["triangles"], uvs=z["uvs"], material=z["material"],
+                           tint=z["tint"] if "tint" in z.files else None)
             textures = z["textures"]
     except (FileNotFoundError, KeyError, ValueError, OSError) as exc:
         raise SceneError(f"{scene_dir / 'mesh.npz'}: missing or unreadable ({exc})") from None
@@ -112,7 +113,7 @@ def _write_obj(scene: Scene, out_dir: Path) -> None:
     mtl = []
     for m in MATERIALS:
         buf = io.BytesIO()
-        Image.fromarray(to_srgb8(scene.textures[m.id])[::-1]).save(buf, format="PNG")
+        Image.fromarray(to_srgb8(_viewer_tile(scene.textures, m.id, m.texture_m))[::-1]).save(buf, format="PNG")
         atomic_write_bytes(out_dir / "textures" / f"{m.name}.png", buf.getvalue())
         mtl.append(f"newmtl {m.name}\nKd 1 1 1\nKs {m.specular} {m.specular} {m.specular}\n"
                    f"map_Kd textures/{m.name}.png\n")
@@ -131,6 +132,19 @@ def _write_obj(scene: Scene, out_dir: Path) -> None:
         k = 3 * t + 1
         lines.append(f"f {a}/{k} {b}/{k + 1} {c}/{k + 2}")
     atomic_write_text(out_dir / "scene.obj", "\n".join(lines) + "\n")
+
+
+def _viewer_tile(textures: np.ndarray, material: int, tile_m: float) -> np.ndarray:
+    """The structure tile × one tile's worth of the renderer's modulation (viewers of the OBJ see texture;
+    in the OBJ it repeats, in renders it does not)."""
+    from ofs_mission.sitl.render import noise
+
+    n = textures.shape[1]
+    v, u = (np.mgrid[0:n, 0:n].reshape(2, -1) + 0.5) / n
+    m = np.full(u.size, material)
+    factor = noise.modulation(u, v, np.full(u.size, tile_m), np.full(u.size, tile_m / n), m, noise.material_table(),
+                              noise.octave_table())
+    return np.clip(textures[material] * factor.reshape(n, n, 3), 0.0, 1.0)
 
 
 def _write_samples_ply(samples: dict[str, np.ndarray], path: Path) -> None:

@@ -86,16 +86,17 @@ def generate_scene(seed: int, size_m: tuple[float, float] = (200.0, 200.0), pres
 
 def build_mesh(layout: Layout, seed: int) -> TriMesh:
     """Ground rectangles, road markings, buildings (hidden faces culled) and trees as one mesh."""
-    mb = MeshBuilder()
+    mb = MeshBuilder(np.random.default_rng(np.random.SeedSequence([seed, 0x0FF5])))
     for (x0, y0, x1, y1), name in layout.ground:
         mb.ground_rect(x0, y0, x1, y1, material_id(name))
     for x0, y0, x1, y1 in layout.markings:
         mb.ground_rect(x0, y0, x1, y1, material_id("marking"), z=0.02)
     for bld in layout.buildings:
         wall, roof = material_id(bld.facade), material_id(bld.roof)
+        tint = mb.jitter(0.15)  # one building: one paint / brick batch, its facades vary around it
         for i, b in enumerate(bld.boxes):
             others = tuple(o for j, o in enumerate(bld.boxes) if j != i)
-            mb.box(b, wall, roof, hidden_by=others)
+            mb.box(b, wall, roof, hidden_by=others, tint=tint)
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0x73EE]))
     for t in layout.trees:
         mb.tree(t.x, t.y, t.height_m, t.crown_radius_m, rng, material_id("foliage"), material_id("bark"))
@@ -103,10 +104,10 @@ def build_mesh(layout: Layout, seed: int) -> TriMesh:
 
 
 def scene_hash(mesh: TriMesh, textures: np.ndarray) -> str:
-    """SHA-256 over geometry, UVs, material ids and textures."""
+    """SHA-256 over geometry, UVs, material ids, tints and textures."""
     h = hashlib.sha256()
     for arr in (mesh.vertices.astype(np.float32), mesh.triangles.astype(np.int32), mesh.uvs.astype(np.float32),
-                mesh.material.astype(np.uint8), textures.astype(np.float32)):
+                mesh.material.astype(np.uint8), mesh.tints(), textures.astype(np.float32)):
         h.update(np.ascontiguousarray(arr).tobytes())
     return h.hexdigest()
 

@@ -2,7 +2,8 @@
 
 Peers: MAVSDK's ``MissionRawServer`` as the vehicle, a lossy UDP relay (drops, duplicates and reorders
 packets) and a small pymavlink vehicle that refuses (NO_SPACE), stays silent, or asks with the old
-MISSION_REQUEST. Golden missions live in ``golden/``; ``OFS_REGEN_GOLDEN=1`` rewrites every golden file.
+MISSION_REQUEST. Golden missions live in ``golden/``. A missing golden file fails its test; writing them
+is an explicit step to review: ``make golden`` (``OFS_REGEN_GOLDEN=1``) rewrites every golden file.
 """
 
 from __future__ import annotations
@@ -30,7 +31,9 @@ HOLE_AREA = {"type": "Polygon", "coordinates": [
 def _golden_mission(name: str, camera: str) -> Mission:
     """A mission planned once and kept as a file, so planner changes do not move adapter goldens."""
     path = GOLDEN / f"{name}.mission.json"
-    if REGEN or not path.exists():
+    if not REGEN:
+        _require(path)
+    else:
         from ofs_mission.geo.area import load_area
         from ofs_mission.geo.camera import load_camera
         from ofs_mission.settings import PlanSettings
@@ -67,11 +70,19 @@ def two_sorties() -> Mission:
     return m
 
 
+def _require(path: Path) -> None:
+    """Fail (never write) when a golden file is missing: regenerating is ``make golden``, then review."""
+    if not path.exists():
+        pytest.fail(f"golden file {path.name} is missing: run `make golden` (OFS_REGEN_GOLDEN=1) and review "
+                    "the diff", pytrace=False)
+
+
 def check_golden(name: str, data: bytes) -> None:
-    """Compare ``data`` with ``golden/name`` (or rewrite it when OFS_REGEN_GOLDEN=1)."""
+    """Compare ``data`` with ``golden/name`` (rewrite it only when OFS_REGEN_GOLDEN=1)."""
     path = GOLDEN / name
-    if REGEN or not path.exists():
+    if REGEN:
         path.write_bytes(data)
+    _require(path)
     assert data == path.read_bytes(), f"{name} differs from its golden file (OFS_REGEN_GOLDEN=1 regenerates)"
 
 
@@ -197,12 +208,17 @@ def lossy_link(mavsdk_vehicle):
 
 class FakeVehicle:
     """A pymavlink autopilot on loopback: ``no_space`` refuses, ``silent`` never answers mission
-    messages, ``float_requests`` stores the mission asking with MISSION_REQUEST (not _INT)."""
+    messages, ``float_requests`` stores the mission asking with MISSION_REQUEST (not _INT).
+    Misbehaving ones: ``repeat_zero`` asks for item 0 forever, ``beyond`` asks for an item past the
+    count, ``slow`` takes each item ``delay_s`` late, ``reboot`` / ``sysid`` reboot (boot clock back to 0)
+    or change their system id after ``after`` items, ``wrong_readback`` answers every read-back
+    request with item 0. Every vehicle sends SYSTEM_TIME with its boot clock at each heartbeat."""
 
-    def __init__(self, mode: str) -> None:
+    def __init__(self, mode: str, after: int = 3, delay_s: float = 0.05) -> None:
         from pymavlink import mavutil
 
-        self.mode, self.port = mode, free_udp_port()
+        self.mode, self.port, self.after, self.delay_s = mode, free_udp_port(), after, delay_s
+        self.boot_t0 = time.monotonic() - 60.0  # up for a minute
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}", source_system=1, source_component=1)
         self.mav = mavutil.mavlink
         self.items: list = []
@@ -211,17 +227,33 @@ class FakeVehicle:
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
 
+    def _beat(self) -> None:
+        """HEARTBEAT and SYSTEM_TIME (a udpin link sends once the GCS has spoken)."""
+        try:
+            self.conn.mav.heartbeat_send(self.mav.MAV_TYPE_QUADROTOR, self.mav.MAV_AUTOPILOT_PX4, 0, 0,
+                                         self.mav.MAV_STATE_STANDBY)
+            self.conn.mav.system_time_send(0, int((time.monotonic() - self.boot_t0) * 1000))
+        except OSError:
+            pass
+
+    def _misbehave(self, expected: int) -> bool:
+        """Reboot or change system id once ``after`` items are in; True while the transfer is dead."""
+        if self.mode not in ("reboot", "sysid") or expected < self.after:
+            return False
+        if self.mode == "reboot":
+            self.boot_t0 = time.monotonic()  # back up, with a fresh boot clock and no transfer
+        else:
+            self.conn.mav.srcSystem = 2
+        return True
+
     def _run(self) -> None:
-        last_hb, expected, count = 0.0, 0, 0
+        last_hb, expected, count, dead = 0.0, 0, 0, False
         while not self._stop.is_set():
-            if time.monotonic() - last_hb > 0.2:  # a udpin link sends once the GCS has spoken
-                try:
-                    self.conn.mav.heartbeat_send(self.mav.MAV_TYPE_QUADROTOR, self.mav.MAV_AUTOPILOT_PX4, 0, 0, 0)
-                except OSError:
-                    pass
+            if time.monotonic() - last_hb > 0.2:
+                self._beat()
                 last_hb = time.monotonic()
             m = self.conn.recv_match(blocking=True, timeout=0.05)
-            if m is None or self.mode == "silent":
+            if m is None or self.mode == "silent" or dead:
                 continue
             t = m.get_type()
             if t == "MISSION_COUNT":
@@ -229,11 +261,18 @@ class FakeVehicle:
                     self.conn.mav.mission_ack_send(255, 190, self.mav.MAV_MISSION_NO_SPACE, 0)
                     continue
                 count, expected, self.items = m.count, 0, []
-                self.conn.mav.mission_request_send(255, 190, 0, 0)
+                self.conn.mav.mission_request_send(255, 190, count + 5 if self.mode == "beyond" else 0, 0)
+            elif self.mode in ("repeat_zero", "beyond") and t in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+                self.conn.mav.mission_request_send(255, 190, count + 5 if self.mode == "beyond" else 0, 0)
             elif t in ("MISSION_ITEM_INT", "MISSION_ITEM") and m.seq == expected and expected < count:
                 self.answered_types.add(t)
                 self.items.append(m)
                 expected += 1
+                dead = self._misbehave(expected)
+                if dead:
+                    continue
+                if self.mode == "slow":
+                    time.sleep(self.delay_s)
                 if expected == count:
                     self.conn.mav.mission_ack_send(255, 190, self.mav.MAV_MISSION_ACCEPTED, 0)
                 else:
@@ -241,7 +280,7 @@ class FakeVehicle:
             elif t == "MISSION_REQUEST_LIST":
                 self.conn.mav.mission_count_send(255, 190, len(self.items), 0)
             elif t == "MISSION_REQUEST_INT" and m.seq < len(self.items):
-                i = self.items[m.seq]
+                i = self.items[0 if self.mode == "wrong_readback" else m.seq]
                 self.conn.mav.mission_item_int_send(255, 190, i.seq, i.frame, i.command, i.current, i.autocontinue,
                                                     i.param1, i.param2, i.param3, i.param4, i.x, i.y, i.z, 0)
 
@@ -255,8 +294,8 @@ class FakeVehicle:
 def fake_vehicle():
     made: list[FakeVehicle] = []
 
-    def make(mode: str) -> FakeVehicle:
-        made.append(FakeVehicle(mode))
+    def make(mode: str, **kwargs) -> FakeVehicle:  # type: ignore[no-untyped-def]
+        made.append(FakeVehicle(mode, **kwargs))
         return made[-1]
 
     yield make

@@ -27,6 +27,8 @@ def test_export_validates_and_matches_golden(dji_mission, golden):
     jsonschema.validate(doc, dj.load_schema())
     assert doc["schema"] == "ofs.dji-mission/1" and doc["drone"]["execution_mode"] == "waypoint"
     assert len(doc["sorties"]) == len(dji_mission.sorties)
+    assert [(s["index"], s["number"]) for s in doc["sorties"]] == [(k, k + 1) for k in range(len(dji_mission.sorties))]
+    assert all(p["number"] == p["index"] + 1 for s in doc["sorties"] for p in s["missions"])
     golden("small_mini4pro.dji.json", data)
 
 

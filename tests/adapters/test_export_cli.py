@@ -32,15 +32,19 @@ def test_every_format_for_one_sortie(mav_mission, fmt):
 
 
 @pytest.mark.parametrize("fmt", ["plan", "waypoints", "kmz"])
-def test_all_sorties_bundle(two_sorties, fmt):
+def test_all_sorties_bundle(two_sorties, fmt, monkeypatch):
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")  # the KMZ's createTime, so two exports compare equal
     data = export_mission(two_sorties, fmt, None)
     assert is_bundle(two_sorties, fmt, None) and default_filename(two_sorties, fmt, None) == f"survey-{fmt}.zip"
     names = zipfile.ZipFile(io.BytesIO(data)).namelist()
     assert {n.split("-")[1].split(".")[0] for n in names} == {"sortie1", "sortie2"}
-    first = [n for n in names if "sortie1" in n][0]
-    single = export_mission(two_sorties, fmt, 0)
-    if fmt != "kmz" or len([n for n in names if "sortie1" in n]) == 1:
-        assert zipfile.ZipFile(io.BytesIO(data)).read(first) == single
+    zf = zipfile.ZipFile(io.BytesIO(data))
+    for s in range(len(two_sorties.sorties)):  # every file (every KMZ part) equals its own export
+        from ofs_mission.adapters.dji.wpml import sortie_kmzs
+
+        parts = sortie_kmzs(two_sorties, s) if fmt == "kmz" else [export_mission(two_sorties, fmt, s)]
+        mine = sorted(n for n in names if f"-sortie{s + 1}" in n)
+        assert len(mine) == len(parts) and [zf.read(n) for n in mine] == parts
 
 
 def test_dji_json_holds_every_sortie(two_sorties):
@@ -58,7 +62,7 @@ def test_unknown_format_and_sortie(mav_mission):
 
 def test_cli_export_writes_file(tmp_path, mission_file, capsys):
     out = tmp_path / "out.plan"
-    assert main(["export", str(mission_file), "--format", "plan", "--sortie", "0", "-o", str(out)]) == 0
+    assert main(["export", str(mission_file), "--format", "plan", "--sortie", "1", "-o", str(out)]) == 0
     assert json.loads(out.read_text())["fileType"] == "Plan"
     assert main(["export", str(mission_file), "--format", "dji-json", "-o", str(tmp_path)]) == 0
     assert (tmp_path / "survey.dji.json").exists()
@@ -74,7 +78,7 @@ def test_cli_export_bad_input_exits_2(tmp_path, capsys):
 
 @pytest.mark.network
 def test_cli_upload_verifies(mission_file, mavsdk_vehicle, capsys):
-    code = main(["upload", str(mission_file), "--sortie", "0", "--connect", f"udpout:127.0.0.1:{mavsdk_vehicle.port}"])
+    code = main(["upload", str(mission_file), "--sortie", "1", "--connect", f"udpout:127.0.0.1:{mavsdk_vehicle.port}"])
     assert code == 0
     assert "verified" in capsys.readouterr().out
 
@@ -82,7 +86,7 @@ def test_cli_upload_verifies(mission_file, mavsdk_vehicle, capsys):
 @pytest.mark.network
 def test_cli_upload_no_space_exits_2(mission_file, fake_vehicle, capsys):
     v = fake_vehicle("no_space")
-    code = main(["upload", str(mission_file), "--sortie", "0", "--connect", f"udpout:127.0.0.1:{v.port}",
+    code = main(["upload", str(mission_file), "--sortie", "1", "--connect", f"udpout:127.0.0.1:{v.port}",
                  "--timeout", "2"])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "NO_SPACE" in err
@@ -91,7 +95,7 @@ def test_cli_upload_no_space_exits_2(mission_file, fake_vehicle, capsys):
 @pytest.mark.network
 def test_cli_upload_silent_vehicle_exits_2(mission_file, fake_vehicle, capsys):
     v = fake_vehicle("silent")
-    code = main(["upload", str(mission_file), "--sortie", "0", "--connect", f"udpout:127.0.0.1:{v.port}",
+    code = main(["upload", str(mission_file), "--sortie", "1", "--connect", f"udpout:127.0.0.1:{v.port}",
                  "--timeout", "0.5"])
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("error: the vehicle stopped answering") and err.count("\n") == 1

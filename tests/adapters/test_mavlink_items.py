@@ -26,6 +26,8 @@ def test_frames_follow_px4_rules(mav_mission, firmware):
     if firmware == "ardupilot":
         assert (items[0].command, items[0].frame) == (mi.NAV_WAYPOINT, mi.FRAME_GLOBAL)
         assert items[0].x == round(mav_mission.home.lat_deg * 1e7)
+        assert items[0].y == round(mav_mission.home.lon_deg * 1e7)
+        assert items[0].z == pytest.approx(mav_mission.home.alt_amsl_m)
 
 
 def test_distance_triggers_bracket_every_leg(mav_mission):
@@ -48,8 +50,23 @@ def test_distance_triggers_bracket_every_leg(mav_mission):
         assert speed.param2 == pytest.approx(leg.speed_m_s, rel=1e-6)
 
 
+def test_interval_legs_use_the_distance_trigger_on_px4(dji_mission):
+    """PX4's camera_trigger ignores IMAGE_START_CAPTURE (no MAVLink camera): distance trigger at the photo spacing."""
+    items = mi.mission_items(dji_mission, 0, "px4")
+    assert not any(it.command in (mi.IMAGE_START_CAPTURE, mi.IMAGE_STOP_CAPTURE) for it in items)
+    trig = [it for it in items if it.command == mi.DO_SET_CAM_TRIGG_DIST]
+    legs = dji_mission.sortie_legs(0)
+    assert [it.param1 for it in trig] == pytest.approx(
+        [v for leg in legs for v in (leg.capture.interval_s * leg.speed_m_s, 0.0)], rel=1e-6)
+    assert [it.param3 for it in trig] == [1.0, 0.0] * len(legs)  # one shot at each entry
+    shots = [k for k, it in enumerate(items) if it.command == mi.DO_DIGICAM_CONTROL]
+    stops = [k for k, it in enumerate(items) if it.command == mi.DO_SET_CAM_TRIGG_DIST and it.param1 == 0.0]
+    assert shots == [k + 1 for k in stops] and all(items[k].x == 1 for k in shots)  # the exit photo, once
+    assert not any(it.command == mi.DO_DIGICAM_CONTROL for it in mi.mission_items(dji_mission, 0, "ardupilot"))
+
+
 def test_interval_legs_use_image_capture(dji_mission):
-    items = mi.mission_items(dji_mission, 0)
+    items = mi.mission_items(dji_mission, 0, "ardupilot")
     starts = [it for it in items if it.command == mi.IMAGE_START_CAPTURE]
     stops = [it for it in items if it.command == mi.IMAGE_STOP_CAPTURE]
     legs = dji_mission.sortie_legs(0)
@@ -83,6 +100,13 @@ def test_gimbal_command_per_firmware(dji_mission):
     assert sorted({it.param1 for it in px4}) == pytest.approx(pitches)
     assert all(it.x == mi.GIMBAL_FLAGS_ROLL_PITCH_LOCK and math.isnan(it.param3) for it in px4)
     assert all(it.z == mi.MOUNT_MODE_MAVLINK_TARGETING for it in apm)
+    items = mi.mission_items(dji_mission, 0, "px4")
+    configure = [k for k, it in enumerate(items) if it.command == mi.DO_GIMBAL_MANAGER_CONFIGURE]
+    first_pitch = next(k for k, it in enumerate(items) if it.command == mi.DO_GIMBAL_MANAGER_PITCHYAW)
+    assert configure == [first_pitch - 1]  # PX4 denies pitch commands unless the mission took control first
+    assert (items[configure[0]].param1, items[configure[0]].param2) == (-2.0, -2.0)
+    assert not any(it.command == mi.DO_GIMBAL_MANAGER_CONFIGURE
+                   for it in mi.mission_items(dji_mission, 0, "ardupilot"))
 
 
 def test_headings_and_transit_speed(mav_mission):
@@ -93,9 +117,9 @@ def test_headings_and_transit_speed(mav_mission):
 
 
 def test_bad_sortie_and_firmware(mav_mission):
-    with pytest.raises(MissionFormatError, match="sortie 9 does not exist"):
+    with pytest.raises(MissionFormatError, match="sortie 10 of 1 does not exist"):
         mi.mission_items(mav_mission, 9)
-    with pytest.raises(MissionFormatError, match="firmware"):
+    with pytest.raises(MissionFormatError, match="firmware must be one of px4, ardupilot, got 'inav'"):
         mi.mission_items(mav_mission, 0, "inav")
 
 

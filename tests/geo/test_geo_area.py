@@ -76,3 +76,43 @@ def test_missing_file_and_bad_json(tmp_path):
     bad.write_text("{not json")
     with pytest.raises(InvalidAreaError, match="not valid JSON"):
         load_area(bad)
+
+
+def _l_block(frame, vertices: int = 0, jitter_m: float = 0.005) -> dict:
+    """A 0.84 km² L block: its 6 corners, or ``vertices`` points along its edges, alternately ±jitter off them."""
+    import numpy as np
+    from shapely.geometry import Polygon
+
+    corners = np.array([(-500, -500), (500, -500), (500, 100), (100, 100), (100, 500), (-500, 500)], float)
+    ring = corners
+    if vertices:
+        outline = Polygon(corners).exterior
+        ring = np.asarray(outline.segmentize(outline.length / vertices).coords)[:-1]
+        corner = (ring[:, None, :] == corners[None]).all(axis=2).any(axis=1)
+        edge = np.roll(ring, -1, axis=0) - ring
+        normal = np.column_stack([-edge[:, 1], edge[:, 0]]) / np.linalg.norm(edge, axis=1)[:, None]
+        sign = np.where(np.arange(len(ring)) % 2 == 0, 1.0, -1.0)[:, None]
+        ring = ring + np.where(corner[:, None], 0.0, jitter_m * sign * normal)
+    coords = frame.to_wgs84_array(ring).tolist()
+    return {"type": "Polygon", "coordinates": [coords + [coords[0]]]}
+
+
+def test_densified_polygon_plans_the_strips_of_the_original():
+    """20k vertices 5 mm off the edges of a 6-vertex block plan exactly its strips (1e-9° ≈ 0.1 mm rounding)."""
+    import numpy as np
+
+    from ofs_mission.geo.camera import load_camera
+    from ofs_mission.geo.frame import LocalFrame
+    from ofs_mission.settings import PlanSettings
+    from ofs_mission.survey import plan_survey
+
+    frame = LocalFrame(origin_lat_deg=47.37, origin_lon_deg=8.54)
+    dense = load_area(_l_block(frame, 20_000))
+    assert len(dense.polygon_local.exterior.coords) == 20_001 and len(dense.planning_polygon.exterior.coords) == 7
+    settings, camera = PlanSettings(altitude_m=80.0, directions=("nadir", "E")), load_camera("mini4pro")
+    plans = [plan_survey(a, camera, settings) for a in (load_area(_l_block(frame)), dense)]
+    ends = [np.array([[w.lat_deg, w.lon_deg] for leg in m.legs for w in leg.waypoints]) for m in plans]
+    photos = [np.array([p for leg in m.legs for p in leg.photos]) for m in plans]
+    assert ends[0].shape == ends[1].shape and photos[0].shape == photos[1].shape
+    assert np.abs(ends[0] - ends[1]).max() <= 2e-9 and np.abs(photos[0] - photos[1]).max() <= 2e-9
+    assert dense.to_geojson()["coordinates"][0][:2] == _l_block(frame, 20_000)["coordinates"][0][:2]

@@ -43,7 +43,7 @@ def test_summary_is_consistent_with_the_legs(survey_mission):
 @pytest.mark.parametrize(
     "content, message",
     [("[]", "not an ofs.mission/1 mission"), ('{"schema": "ofs.mission/9"}', "schema: 'ofs.mission/9'"),
-     ('{"schema": "ofs.mission/1"}', "malformed"), ("{oops", "not valid JSON")],
+     ('{"schema": "ofs.mission/1"}', "mission: missing required field 'name', 'home'"), ("{oops", "not valid JSON")],
 )
 def test_bad_mission_files(tmp_path, content, message):
     path = tmp_path / "m.json"
@@ -53,7 +53,8 @@ def test_bad_mission_files(tmp_path, content, message):
 
 
 def test_sortie_lookup_error(survey_mission):
-    with pytest.raises(MissionFormatError, match="sortie 9 does not exist"):
+    n = len(survey_mission.sorties)  # index 9 is the 10th sortie: messages count from 1
+    with pytest.raises(MissionFormatError, match=f"sortie 10 of {n} does not exist \\(sorties are numbered 1…{n}\\)"):
         survey_mission.sortie_legs(9)
-    with pytest.raises(MissionFormatError, match="sortie -1 does not exist"):
+    with pytest.raises(MissionFormatError, match=f"sortie 0 of {n} does not exist"):
         survey_mission.sortie_legs(-1)

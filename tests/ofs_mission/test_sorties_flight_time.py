@@ -39,25 +39,75 @@ def test_each_sortie_fits_the_battery_and_resumes_where_the_last_stopped(survey_
     assert sum(s.image_count for s in survey_mission.sorties) == survey_mission.summary.image_count
 
 
-def test_sortie_time_adds_up_from_its_parts(block_geojson):
-    """Climb + transits + legs (from rest to rest) + yaw turns + return + descent, recomputed by hand."""
+def rest_to_rest(distance_m: float, v_max: float, accel: float, power=lambda v: 0.0) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    """(time, energy) over ``distance_m`` from rest to rest, integrating dt = ds / v(s) and P dt = P(v) ds / v
+    numerically, with v(s) = min(v_max, √(2a·s), √(2a·(d − s))) (accelerate, cruise, brake; no closed form)."""
+    from scipy.integrate import quad
+
+    if distance_m <= 0:
+        return 0.0, 0.0
+
+    def speed(s: float) -> float:
+        return max(min(v_max, math.sqrt(2 * accel * s), math.sqrt(2 * accel * (distance_m - s))), 1e-12)
+
+    ramp = min(v_max * v_max / (2 * accel), distance_m / 2)  # where the profile has its kinks
+    cuts = [0.0, ramp, distance_m - ramp, distance_m]
+    pieces = [(a, b) for a, b in zip(cuts[:-1], cuts[1:], strict=True) if b > a]
+    time = sum(quad(lambda s: 1.0 / speed(s), a, b, limit=200, epsabs=1e-10)[0] for a, b in pieces)
+    energy = sum(quad(lambda s: power(speed(s)) / speed(s), a, b, limit=200, epsabs=1e-8)[0] for a, b in pieces)
+    return time, energy
+
+
+def rest_to_rest_time_s(distance_m: float, v_max: float, accel: float) -> float:
+    return rest_to_rest(distance_m, v_max, accel)[0]
+
+
+def test_rest_to_rest_integration_known_answers():
+    assert rest_to_rest_time_s(100.0, 10.0, 2.0) == pytest.approx(15.0, abs=1e-6)  # 5 s up, 5 s cruise, 5 s down
+    assert rest_to_rest_time_s(8.0, 10.0, 2.0) == pytest.approx(4.0, abs=1e-6)  # 4 m up in 2 s, 4 m down in 2 s
+
+
+@pytest.mark.parametrize("directions", [("nadir",), ("nadir", "N")])
+def test_sortie_time_and_energy_match_an_integrated_speed_profile(block_geojson, directions):
+    """Climb + transits + legs (each from rest to rest) + yaw turns + return + descent, each straight piece
+    integrated along its speed profile (not the planner's d/v + v/a), turns at the camera's yaw rate; energy
+    is P = P_hover · (1 + 0.10 (v / v_max)² + 0.20 v_z / v_climb) integrated over the same profiles (hover
+    power while turning, descending and during the 1 s gimbal settle at each pitch change)."""
+    from ofs_mission.power import CLIMB_POWER_FRACTION, SPEED_POWER_FRACTION
+
     cam = load_camera("generic")
     area = load_area(block_geojson)
-    m = plan_survey(area, cam, PlanSettings(directions=("nadir",), grid_angle_deg=0.0))
+    m = plan_survey(area, cam, PlanSettings(directions=directions, grid_angle_deg=0.0))
     assert len(m.sorties) == 1 and all(not p for p in m.sorties[0].approach_paths)
-    fm = FlightModel.from_camera(cam)
+    a, transit = cam.max_accel_m_s2, min(m.settings.transit_speed_m_s or cam.max_speed_m_s, cam.max_speed_m_s)
+    p_hover = cam.hover_power_estimate_w
+    horizontal = lambda v: p_hover * (1 + SPEED_POWER_FRACTION * (v / cam.max_speed_m_s) ** 2)  # noqa: E731
+    climbing = lambda vz: p_hover * (1 + CLIMB_POWER_FRACTION * vz / cam.climb_rate_m_s)  # noqa: E731
     xy = lambda w: np.array(area.frame.to_local(w.lon_deg, w.lat_deg))  # noqa: E731
-    pos, heading = xy(m.home), None
-    expected = fm.climb_time_s(80.0)
+    pos, heading, pitch = xy(m.home), None, None
+    time, energy = rest_to_rest(80.0, cam.climb_rate_m_s, a, climbing)
+    turns = settles = 0
     for leg in m.sortie_legs(0):
         entry, exit_ = xy(leg.waypoints[0]), xy(leg.waypoints[-1])
-        expected += fm.segment_time_s(float(np.linalg.norm(entry - pos)), fm.transit_speed_m_s)
-        expected += fm.turn_time_s(heading, leg.waypoints[0].heading_deg) if heading is not None else 0.0
-        expected += fm.segment_time_s(float(np.linalg.norm(exit_ - entry)), leg.speed_m_s)
-        pos, heading = exit_, leg.waypoints[0].heading_deg
-    expected += fm.segment_time_s(float(np.linalg.norm(xy(m.home) - pos)), fm.transit_speed_m_s)
-    expected += fm.descent_time_s(80.0)
-    assert m.sorties[0].flight_time_s == pytest.approx(expected, abs=0.01)
+        pieces = [rest_to_rest(float(np.linalg.norm(entry - pos)), transit, a, horizontal)]
+        if heading is not None:
+            delta = abs(leg.waypoints[0].heading_deg - heading) % 360.0
+            yaw_s = min(delta, 360.0 - delta) / cam.max_yaw_rate_deg_s
+            pieces.append((yaw_s, p_hover * yaw_s))
+            turns += delta > 1.0
+        if pitch is not None and pitch != leg.gimbal_pitch_deg:
+            pieces.append((1.0, p_hover * 1.0))
+            settles += 1
+        pieces.append(rest_to_rest(float(np.linalg.norm(exit_ - entry)), leg.speed_m_s, a, horizontal))
+        time, energy = time + sum(t for t, _ in pieces), energy + sum(e for _, e in pieces)
+        pos, heading, pitch = exit_, leg.waypoints[0].heading_deg, leg.gimbal_pitch_deg
+    back = rest_to_rest(float(np.linalg.norm(xy(m.home) - pos)), transit, a, horizontal)
+    down = rest_to_rest_time_s(80.0, cam.descent_rate_m_s, a)
+    time, energy = time + back[0] + down, energy + back[1] + p_hover * down
+    assert turns >= sum(leg.direction == "nadir" for leg in m.legs) - 1  # nadir legs turn round (obliques don't)
+    assert settles == len(directions) - 1
+    assert m.sorties[0].flight_time_s == pytest.approx(time, abs=0.01)
+    assert m.sorties[0].energy_wh == pytest.approx(energy / 3600.0, abs=2e-4)
 
 
 def test_a_strip_longer_than_a_battery_is_split_without_losing_photos(block_geojson):
@@ -81,3 +131,12 @@ def test_segment_energy_matches_a_numerical_integral():
         v = np.minimum.reduce([2.0 * t, np.full_like(t, v_peak), 2.0 * (t_end - t)])
         numeric = np.trapezoid(power.power_w(v, np.zeros_like(v)), t)
         assert power.segment_energy_j(distance, 10.0, 2.0) == pytest.approx(numeric, rel=1e-5)
+
+
+def test_a_leg_that_fits_no_battery_even_split_is_a_readable_error(block_geojson):
+    from ofs_mission.errors import PlanningError
+
+    cam = replace(load_camera("generic"), flight_time_s=20.0)  # climbing 80 m and back alone takes longer
+    with pytest.raises(PlanningError, match=r"^a single strip does not fit in one battery even alone: lower the "
+                                            r"altitude, move home closer, or reduce the reserve$"):
+        plan_survey(load_area(block_geojson), cam, PlanSettings(directions=("nadir",), capture_mode="distance"))

@@ -40,16 +40,19 @@ def test_coverage_80_percent_rule_and_95_percent_groups():
     cs = CoverageState(best=np.array([1.0, 1.0, 0.5, 0.0]), selected=np.zeros(4),
                        weight=np.array([0.9, 0.05, 0.5, 0.7]), group=np.array([0, 0, 1, 1]))
     score = np.array([0.85, 0.79, 0.0, 1.0])
-    assert cs.covered(score).tolist() == [True, False, False, False]  # target 3 has no valid candidate
-    assert cs.gain(score) == pytest.approx(0.9)
-    cs.add(score)
+    every = np.arange(4)
+    assert cs.covered(score).tolist() == [True, False, False, False]  # item 3 has no valid candidate
+    assert cs.gain(every, score) == pytest.approx(0.9)
+    assert cs.gain(np.array([1, 2]), score[[1, 2]]) == 0.0
+    assert cs.add(every, score, package=0).tolist() == [0]  # group 0 changed
     fr = cs.group_fractions()
     assert fr[0] == pytest.approx(0.9 / 0.95) and fr[1] == 0.0
     assert fr[0] < 0.95  # 94.7 %: group 0 still unsatisfied
-    assert cs.gain(np.array([0.0, 0.8, 0.0, 0.0])) == pytest.approx(0.05)
-    cs.add(np.array([0.0, 0.8, 0.4, 0.0]))
+    assert cs.gain(np.array([1]), np.array([0.8])) == pytest.approx(0.05)
+    cs.add(np.array([1, 2]), np.array([0.8, 0.4]), package=1)
     assert cs.group_fractions() == {0: 1.0, 1: 1.0}
-    assert cs.gain(np.ones(4)) == 0.0  # satisfied groups gain nothing
+    assert cs.covered_by == {0: 0, 1: 1, 2: 1}
+    assert cs.gain(every, np.ones(4)) == 0.0  # satisfied groups gain nothing
 
 
 def test_packages_bring_their_intermediate_rows():

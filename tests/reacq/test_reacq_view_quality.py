@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from ofs_mission.reacq.surface import RayOccluder, SurfaceSamples, splat_occluder
+from ofs_mission.reacq.surface import RayOccluder, splat_occluder
 from ofs_mission.reacq.synthetic import Box, box_mesh, box_world_samples
 from ofs_mission.reacq.view_quality import (
     Views,
@@ -103,4 +103,22 @@ def test_view_quality_zeroes_occluded_views():
     q, _ = view_quality(views, target, np.array([[0.0, 0.0, 1.0]]), np.ones(1), 30.0, 250.0, occ)
     q_free, _ = view_quality(views, target, np.array([[0.0, 0.0, 1.0]]), np.ones(1), 30.0, 250.0, None)
     assert q_free[0, 0] > 0 and q[0, 0] == 0.0  # the southern view looks through the box
-    assert isinstance(samples, SurfaceSamples)
+    q_splat, _ = view_quality(views, target, np.array([[0.0, 0.0, 1.0]]), np.ones(1), 30.0, 250.0,
+                              splat_occluder(samples))  # the box's own surface samples block the same view
+    assert q_splat[0, 0] == 0.0 and np.array_equal(q_splat[1:], q_free[1:])  # and nothing else
+
+
+def test_visible_pairs_match_the_dense_fov_score(rng):
+    from ofs_mission.reacq import view_quality
+    from ofs_mission.reacq.view_quality import visible_pairs
+
+    pts = rng.uniform([-300, -300, 0], [300, 300, 40], (4000, 3))
+    pos = rng.uniform([-200, -200, 30], [200, 200, 120], (60, 3))
+    views = Views.from_poses(pos, rng.uniform(0, 360, 60), rng.uniform(-90, -20, 60), 0.7, 0.5)
+    assert len(views) * len(pts) > view_quality.DENSE_PAIRS  # the binned path
+    dense = fov_score(views, pts)
+    vi, pi, fov = visible_pairs(views, pts)
+    sparse = np.zeros_like(dense)
+    sparse[vi, pi] = fov
+    assert np.count_nonzero(dense) > 1000 and len(vi) == np.count_nonzero(dense)
+    assert np.allclose(sparse, dense, atol=1e-9)

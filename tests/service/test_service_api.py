@@ -39,7 +39,7 @@ def test_health_needs_no_token_and_everything_else_does(service, survey, svc):
         sid = survey["id"]
         for path in ("/v1/surveys", f"/v1/surveys/{sid}", f"/v1/surveys/{sid}/mission",
                      f"/v1/surveys/{sid}/captures", f"/v1/surveys/{sid}/progress",
-                     f"/v1/surveys/{sid}/sorties/0/mission"):
+                     f"/v1/surveys/{sid}/sorties/1/mission"):
             assert anon.get(path).status_code == 401, path
             assert bad.get(path).status_code == 401, path
         assert bad.post("/v1/surveys", json={"area": svc.BLOCK_AREA}).status_code == 401
@@ -78,12 +78,14 @@ def test_survey_round_trip_matches_the_cli_planner(service, survey, svc):
 def test_sortie_download_in_every_adapter_format(service, survey):
     sid = survey["id"]
     with service.client() as c:
-        dji = c.get(f"/v1/surveys/{sid}/sorties/0/mission", params={"format": "dji-json"})
-        kmz = c.get(f"/v1/surveys/{sid}/sorties/0/mission", params={"format": "kmz"})
-        plan = c.get(f"/v1/surveys/{sid}/sorties/0/mission", params={"format": "plan"})
-        wpl = c.get(f"/v1/surveys/{sid}/sorties/0/mission", params={"format": "waypoints"})
-        assert c.get(f"/v1/surveys/{sid}/sorties/0/mission", params={"format": "gpx"}).status_code == 422
+        dji = c.get(f"/v1/surveys/{sid}/sorties/1/mission", params={"format": "dji-json"})
+        kmz = c.get(f"/v1/surveys/{sid}/sorties/1/mission", params={"format": "kmz"})
+        plan = c.get(f"/v1/surveys/{sid}/sorties/1/mission", params={"format": "plan"})
+        wpl = c.get(f"/v1/surveys/{sid}/sorties/1/mission", params={"format": "waypoints"})
+        assert c.get(f"/v1/surveys/{sid}/sorties/1/mission", params={"format": "gpx"}).status_code == 422
         assert c.get(f"/v1/surveys/{sid}/sorties/99/mission").status_code == 404
+        zero = c.get(f"/v1/surveys/{sid}/sorties/0/mission")  # sorties are numbered from 1
+        assert zero.status_code == 404 and "numbered 1…" in zero.json()["detail"]
     assert dji.status_code == 200 and "attachment" in dji.headers["content-disposition"]
     assert json.loads(dji.content)["schema"].startswith("ofs.dji")
     assert zipfile.ZipFile(io.BytesIO(kmz.content)).namelist()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 
@@ -25,6 +26,21 @@ def mission():
     return plan_survey(load_area(AREA), load_camera("mini4pro"), PlanSettings(altitude_m=60))
 
 
+def expected_overlaps(camera, altitude_m, d):
+    """(front, side) overlap by hand from the footprint cuts through the optical axis (as the dry-run test):
+    nadir: the image rectangle; −45°: H·√2·w/f across the look, H/tan(45° − v/2) − H/tan(45° + v/2) along it."""
+    w, h, f = camera.sensor_width_mm, camera.effective_sensor_height_mm, camera.focal_length_mm
+    if d.gimbal_pitch_deg == -90.0:
+        across_look, along_look, track_along_look = altitude_m * w / f, altitude_m * h / f, True
+    else:
+        half_v = math.atan(h / (2 * f))
+        across_look = altitude_m * math.sqrt(2) * w / f
+        along_look = altitude_m / math.tan(math.pi / 4 - half_v) - altitude_m / math.tan(math.pi / 4 + half_v)
+        track_along_look = abs(math.cos(math.radians(d.look_azimuth_deg - d.grid_angle_deg))) > 0.5
+    cut_along, cut_across = (along_look, across_look) if track_along_look else (across_look, along_look)
+    return 1 - d.photo_spacing_m / cut_along, 1 - d.strip_spacing_m / cut_across
+
+
 def test_full_capture_realises_the_planned_overlaps_without_gaps(mission):
     report, gaps = assess_coverage(mission, placeholder_manifest(mission).records)
     assert gaps == {} and report["gap_count"] == 0 and report["unusable_records"] == []
@@ -34,15 +50,21 @@ def test_full_capture_realises_the_planned_overlaps_without_gaps(mission):
     for d in report["directions"].values():
         assert d["received_images"] == d["planned_images"] and d["covered_fraction"] == 1.0
         assert d["front_overlap"]["median"] >= d["planned_front_overlap"] - 0.005
-        # measured as the planner (and the dry run) measures footprints: obliques realise the plan exactly too
-        assert d["front_overlap"]["min"] == pytest.approx(d["planned_front_overlap"], abs=0.005)
-        assert d["side_overlap"]["min"] == pytest.approx(d["planned_side_overlap"], abs=0.005)
+        assert d["front_overlap"]["min"] >= d["planned_front_overlap"] - 0.005
+        assert d["side_overlap"]["min"] >= d["planned_side_overlap"] - 0.005
+    for s in mission.summary.directions:  # measured on footprint polygons: the hand-worked cut ratios
+        d = report["directions"][s.direction]
+        front, side = expected_overlaps(mission.camera, 60.0, s)
+        assert (d["front_overlap"]["min"], d["side_overlap"]["min"]) == pytest.approx((front, side), abs=0.005)
 
 
 def test_missing_photos_and_strips_show_up(mission):
+    full, _ = assess_coverage(mission, placeholder_manifest(mission).records)
     thin, _ = assess_coverage(mission, placeholder_manifest(mission, keep=thin_every(3)).records)
-    for d in thin["directions"].values():
-        assert d["front_overlap"]["median"] == pytest.approx(1 - 3 * 0.2, abs=0.01)
+    assert thin["directions"]["nadir"]["front_overlap"]["median"] == pytest.approx(1 - 3 * 0.2, abs=0.01)
+    for name, d in thin["directions"].items():  # three spacings per gap: three times the unshared part
+        unshared = 1 - full["directions"][name]["front_overlap"]["median"]
+        assert 1 - d["front_overlap"]["median"] == pytest.approx(3 * unshared, abs=0.01)
     nadir_legs = [leg.index for leg in mission.legs if leg.direction == "nadir"]
     missing = set(nadir_legs[2:5])  # three neighbouring strips
     holes, gaps = assess_coverage(mission, placeholder_manifest(mission, keep=drop_legs(missing)).records)

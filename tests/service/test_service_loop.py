@@ -92,7 +92,7 @@ def test_one_sortie_progress(service, svc, tmp_path):
     assert len(mission.sorties) >= 2
     write_placeholder_captures(mission, tmp_path / "caps")  # every sortie: --sortie must pick one
     last = len(mission.sorties) - 1
-    report = svc.app_sim(service, survey["id"], tmp_path / "caps", "--sortie", str(last), "--no-feedback",
+    report = svc.app_sim(service, survey["id"], tmp_path / "caps", "--sortie", str(last + 1), "--no-feedback",
                          "--format", "plan")
     assert report["feedback"] is None
     assert report["delivery"]["delivered"] == mission.sorties[last].image_count
@@ -101,6 +101,12 @@ def test_one_sortie_progress(service, svc, tmp_path):
     by_index = {s["index"]: s for s in progress["sorties"]}
     assert by_index[last]["fraction"] == 1.0 and by_index[last]["legs_complete"] == by_index[last]["legs_total"]
     assert all(by_index[i]["received_images"] == 0 for i in range(last))
+    assert [s["number"] for s in progress["sorties"]] == [s["index"] + 1 for s in progress["sorties"]]
+    with service.client() as c:  # the status page counts sorties from 1, as the pilot does
+        page = c.get("/", params={"survey": survey["id"]}).text
+    n = len(mission.sorties)
+    row = f"<tr><td>{n}</td><td>{mission.sorties[last].image_count} / {mission.sorties[last].image_count}</td>"
+    assert row in page and "<tr><td>0</td>" not in page
 
 
 def test_realtime_paces_uploads_by_the_capture_timestamps(service, svc, tmp_path):

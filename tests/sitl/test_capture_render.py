@@ -29,12 +29,45 @@ def renderer() -> Renderer:
     return Renderer(mb.build(), make_textures(0))
 
 
-def _project(point: np.ndarray, centre: np.ndarray, heading: float, pitch: float) -> tuple[float, float]:
+def _project(point: np.ndarray, centre: np.ndarray, heading: float, pitch: float,
+             cam: PinholeCamera = CAMERA) -> tuple[float, float]:
     """Independent pinhole projection from the planner's camera axes."""
     forward, right, up = camera_axes(heading, pitch)
     rel = np.asarray(point, float) - centre
     z = rel @ forward
-    return (CAMERA.cx_px + CAMERA.fx_px * (rel @ right) / z, CAMERA.cy_px + CAMERA.fy_px * (rel @ -up) / z)
+    return (cam.cx_px + cam.fx_px * (rel @ right) / z, cam.cy_px + cam.fy_px * (rel @ -up) / z)
+
+
+# non-square pixels and an off-centre principal point: fx ≠ fy, (cx, cy) ≠ the image centre
+ANISO = PinholeCamera(width_px=320, height_px=240, fx_px=200.0, fy_px=150.0, cx_px=150.0, cy_px=130.0)
+
+
+def test_capture_render_non_square_pixels(renderer):
+    frame = renderer.render(ANISO, CameraPose(position_m=(0.0, 0.0, 50.0), heading_deg=0.0, pitch_deg=-90.0),
+                            Lighting())
+    roof = frame.material == ROOF
+    # roof 10 m wide at 40 m depth: fx·10/40 = 50 px across (u 125 … 175), fy·10/40 = 37.5 px down
+    # (v 111.25 … 148.75: 38 pixel centres), around (cx, cy) = (150, 130)
+    cols, rows = np.flatnonzero(roof.any(axis=0)), np.flatnonzero(roof.any(axis=1))
+    assert (cols.min(), cols.max(), rows.min(), rows.max()) == (125, 174, 111, 148)
+    assert int(roof[130].sum()) == 50 and int(roof[:, 150].sum()) == 38
+    assert np.allclose(frame.depth_m[roof], 40.0, atol=1e-3)
+
+
+@pytest.mark.parametrize(("position", "heading", "pitch"), [((0.0, 0.0, 50.0), 0.0, -90.0),
+                                                            ((3.0, -60.0, 40.0), 10.0, -30.0),
+                                                            ((-40.0, 25.0, 60.0), 245.0, -55.0)])
+def test_camera_pose_project_matches_the_hand_projection(position, heading, pitch):
+    pose = CameraPose(position_m=position, heading_deg=heading, pitch_deg=pitch)
+    corners = np.array([(x, y, z) for x in (BOX.x0, BOX.x1) for y in (BOX.y0, BOX.y1) for z in (BOX.z0, BOX.z1)])
+    uv, depth = pose.project(ANISO, corners)
+    forward, _, _ = camera_axes(heading, pitch)
+    for c, got, d in zip(corners, uv, depth, strict=True):
+        assert tuple(got) == pytest.approx(_project(c, np.array(position), heading, pitch, ANISO), abs=1e-9)
+        assert d == pytest.approx(float((c - np.array(position)) @ forward), abs=1e-9)
+    if pitch == -90.0:  # roof corner NE (5, 5, 10) from 50 m: 40 m deep, u = 150 + 200·5/40, v = 130 − 150·5/40
+        ne = int(np.flatnonzero((corners == [5.0, 5.0, 10.0]).all(axis=1))[0])
+        assert tuple(uv[ne]) == pytest.approx((175.0, 111.25), abs=1e-9) and depth[ne] == pytest.approx(40.0)
 
 
 def test_capture_render_nadir_box_roof_edges_within_one_pixel(renderer):

@@ -201,6 +201,38 @@ def test_capture_bad_inputs_are_one_line_errors(world, tmp_path, capsys):
     assert not out.exists()
 
 
+FORKED_RUN = """
+import json, sys
+from dataclasses import replace
+from pathlib import Path
+from ofs_mission.mission import load_mission
+from ofs_mission.sitl.capture.shots import shots_from_mission
+from ofs_mission.sitl.capture.simulate import CaptureOptions, pool_context, simulate_captures
+from ofs_mission.sitl.scene.io import load_scene
+root = Path(sys.argv[1])
+scene, mission = load_scene(root / "scene"), load_mission(root / "mission.json")
+shots = shots_from_mission(mission)[20:26]
+before = pool_context().get_start_method()
+base = CaptureOptions(width_px=96, truth_maps=False)
+two = simulate_captures(mission, scene, shots, root / "fork2", replace(base, workers=2))
+one = simulate_captures(mission, scene, shots, root / "fork1", replace(base, workers=1))
+print(json.dumps({"before": before, "after": pool_context().get_start_method(),
+                  "same": [r.sha256 for r in one.manifest.records] == [r.sha256 for r in two.manifest.records]}))
+"""
+
+
+def test_capture_fresh_process_forks_its_workers_and_writes_the_same_images(world):
+    import subprocess
+    import sys
+
+    root, _, _ = world
+    out = subprocess.run([sys.executable, "-c", FORKED_RUN, str(root)], capture_output=True, text=True, timeout=300,
+                         check=True).stdout
+    doc = json.loads(out.strip().splitlines()[-1])
+    # nothing rendered yet: fork (children inherit the imports); once a scene exists here: spawn
+    assert doc == {"before": "fork", "after": "spawn", "same": True}
+
+
 def test_capture_worker_pool_writes_the_same_images(world, tmp_path):
     _, scene, mission = world
     shots = shots_from_mission(mission)[20:26]

@@ -44,6 +44,24 @@ def interval_mission() -> Mission:
     return plan("mini4pro")
 
 
+def expected_overlaps(camera, altitude_m: float, d) -> tuple[float, float]:
+    """(front, side) overlap worked out by hand from the footprint cuts through the optical axis: at nadir
+    the image rectangle; at −45° the cut across the look is H·√2·w/f (slant range × sensor / focal) and the
+    cut along it runs from H / tan(45° + v/2) to H / tan(45° − v/2), v/2 = atan(h / 2f)."""
+    w, h, f = camera.sensor_width_mm, camera.effective_sensor_height_mm, camera.focal_length_mm
+    if d.gimbal_pitch_deg == -90.0:
+        across_look, along_look = altitude_m * w / f, altitude_m * h / f  # image top along the track
+        track_along_look = True
+    else:
+        assert d.gimbal_pitch_deg == -45.0
+        half_v = math.atan(h / (2 * f))
+        across_look = altitude_m * math.sqrt(2) * w / f
+        along_look = altitude_m / math.tan(math.pi / 4 - half_v) - altitude_m / math.tan(math.pi / 4 + half_v)
+        track_along_look = abs(math.cos(math.radians(d.look_azimuth_deg - d.grid_angle_deg))) > 0.5
+    cut_along, cut_across = (along_look, across_look) if track_along_look else (across_look, along_look)
+    return 1 - d.photo_spacing_m / cut_along, 1 - d.strip_spacing_m / cut_across
+
+
 def too_fast(mission: Mission, factor: float = 1.6) -> Mission:
     """Every leg flown ``factor`` × faster than s_photo / T_min allows (distance triggers come too early)."""
     t_min = mission.camera.min_capture_interval_s
@@ -67,11 +85,14 @@ def test_correct_distance_mission_realises_requested_overlap(distance_mission: M
     assert sum(len(f.missed) for f in flights) == 0
     assert [s.photos_taken for s in report.sorties] == [s.image_count for s in distance_mission.sorties]
     assert len(report.directions) == 3
+    summary = {d.direction: d for d in distance_mission.summary.directions}
     for d in report.directions:
-        assert abs(d.front_overlap_min - d.front_overlap_requested) <= OVERLAP_TOLERANCE
-        assert abs(d.side_overlap_min - d.side_overlap_requested) <= OVERLAP_TOLERANCE
-        assert d.front_overlap_min == pytest.approx(0.8, abs=1e-4)
-        assert d.side_overlap_min == pytest.approx(0.7, abs=1e-4)
+        assert d.front_overlap_min >= d.front_overlap_requested - 1e-4
+        assert d.side_overlap_min >= d.side_overlap_requested - 1e-4
+        expected = expected_overlaps(distance_mission.camera, 50.0, summary[d.direction])
+        assert (d.front_overlap_min, d.side_overlap_min) == pytest.approx(expected, abs=2e-3), d.direction
+    assert (report.directions[0].front_overlap_min, report.directions[0].side_overlap_min) == pytest.approx(
+        (0.8, 0.7), abs=1e-4)  # nadir: footprint cuts are the spacing rectangle itself
     assert report.sorties[0].position_error_max_m < 0.01  # distance triggers land on the planned spots
     assert report.sorties[0].max_path_deviation_m < 0.01
     assert report.ok, report.problems
@@ -82,7 +103,7 @@ def test_correct_interval_mission_misses_nothing(interval_mission: Mission) -> N
     assert sum(len(f.missed) for f in flights) == 0
     for d in report.directions:
         assert d.front_overlap_min >= d.front_overlap_requested - OVERLAP_TOLERANCE
-        assert abs(d.side_overlap_min - d.side_overlap_requested) <= OVERLAP_TOLERANCE
+        assert d.side_overlap_min >= d.side_overlap_requested - OVERLAP_TOLERANCE
     taken = sum(s.photos_taken for s in report.sorties)
     assert taken >= interval_mission.summary.image_count  # timed shots keep firing while the drone brakes
     assert report.ok, report.problems
@@ -111,7 +132,7 @@ def test_energy_far_from_the_plan_is_a_warning(distance_mission: Mission) -> Non
 
 def test_sortie_without_legs_is_a_readable_error(distance_mission: Mission) -> None:
     empty = replace(distance_mission.sorties[0], leg_indices=(), approach_paths=())
-    with pytest.raises(SitlError, match="sortie 0 has no legs"):
+    with pytest.raises(SitlError, match="sortie 1 has no legs"):
         fly_kinematic(replace(distance_mission, sorties=(empty,)), 0)
 
 

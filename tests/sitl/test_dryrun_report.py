@@ -83,6 +83,7 @@ def test_flight_log_rejects_wrong_columns(tmp_path: Path) -> None:
 def test_report_json_round_trips(dryrun_dir: Path, small_mission: Mission) -> None:
     data = json.loads((dryrun_dir / "dryrun.json").read_text())
     assert data["schema"] == "ofs.dryrun/1" and data["ok"] is True
+    assert [(e["index"], e["number"]) for e in data["sorties"]] == [(0, 1)]  # explicit, for people
     report = DryRunReport.from_dict(data)
     assert DryRunReport.from_dict(report.to_dict()) == report
     assert report.to_dict() == data
@@ -121,14 +122,15 @@ def test_power_model_known_answers() -> None:
 
 def test_cli_writes_files_and_exits_zero(small_mission: Mission, tmp_path: Path) -> None:
     save_mission(small_mission, tmp_path / "m.json")
-    assert main(["sitl", str(tmp_path / "m.json"), "--sortie", "0", "-o", str(tmp_path / "out")]) == 0
+    assert main(["sitl", str(tmp_path / "m.json"), "--sortie", "1", "-o", str(tmp_path / "out")]) == 0
     assert {p.name for p in (tmp_path / "out").iterdir()} >= {"flightlog.csv", "dryrun.json", "dryrun.png"}
 
 
 def test_cli_exit_code_3_with_reason_for_a_too_fast_mission(small_mission: Mission, tmp_path: Path,
                                                               capsys: pytest.CaptureFixture[str]) -> None:
     t_min = small_mission.camera.min_capture_interval_s
-    fast = replace(small_mission, legs=tuple(replace(leg, speed_m_s=1.6 * leg.capture.distance_m / t_min)
+    v_max = small_mission.camera.max_speed_m_s  # faster than the airframe is refused on load (exit 2)
+    fast = replace(small_mission, legs=tuple(replace(leg, speed_m_s=min(v_max, 1.6 * leg.capture.distance_m / t_min))
                                              for leg in small_mission.legs))
     save_mission(fast, tmp_path / "fast.json")
     capsys.readouterr()
@@ -139,7 +141,7 @@ def test_cli_exit_code_3_with_reason_for_a_too_fast_mission(small_mission: Missi
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--sortie", "5"], "sortie 5 does not exist"),
+    (["--sortie", "5"], "--sortie 5 of 1 does not exist"), (["--sortie", "0"], "--sortie 0 of 1 does not exist"),
     (["--sortie", "first"], "--sortie must be"),
     (["--engine", "px4", "--px4", "/nonexistent/px4"], "is not a PX4 SITL build"),
 ])
@@ -154,3 +156,20 @@ def test_cli_user_errors_exit_2(small_mission: Mission, tmp_path: Path, capsys: 
 
 def test_flight_log_text_header_only_for_no_rows() -> None:
     assert flight_log_text([]) == ",".join(FLIGHT_LOG_COLUMNS) + "\n"
+
+
+def test_a_flight_without_any_photo_is_a_named_problem(small_mission: Mission) -> None:
+    """The camera never fired: a 'no_photos' problem for the sortie, and no negative front overlap."""
+    from ofs_mission.sitl.dryrun_report import build_report
+    from ofs_mission.sitl.kinematic import fly_kinematic
+
+    flight = fly_kinematic(small_mission, 0)
+    flight.shots = []
+    report = build_report(small_mission, [flight], "kinematic")
+    s = report.sorties[0]
+    assert (s.photos_planned, s.photos_taken) == (small_mission.summary.image_count, 0) and s.photos_planned > 0
+    no_photos = [p for p in report.problems if p.kind == "no_photos"]
+    assert len(no_photos) == 1 and no_photos[0].sortie == 0
+    assert no_photos[0].message.startswith(f"sortie 1: no photo taken of {s.photos_planned} planned")
+    assert not report.ok
+    assert all(d.front_overlap_min is None or d.front_overlap_min >= 0.0 for d in report.directions)

@@ -92,6 +92,43 @@ def test_find_build_from_tree_build_dir_or_env(tmp_path: Path) -> None:
     assert cwd == build.resolve() / "rootfs"
 
 
+def fake_bundle(root: Path) -> Path:
+    """The layout of ``../shared/px4-sitl``: bin/px4, bin/modules.txt, bin/px4-alias.sh, etc/ (read-only)."""
+    bundle = root / "px4-sitl"
+    (bundle / "etc" / "init.d-posix").mkdir(parents=True)
+    (bundle / "etc" / "init.d-posix" / "rcS").write_text("# rc\n")
+    (bundle / "bin").mkdir()
+    (bundle / "bin" / "px4").write_text("#!/bin/sh\nexec sleep 30\n")
+    (bundle / "bin" / "px4").chmod(0o755)
+    (bundle / "bin" / "px4-alias.sh").write_text("# aliases\n")
+    (bundle / "bin" / "modules.txt").write_text("px4-param\npx4-commander\n")
+    for path in [*(bundle / "etc").rglob("*"), bundle / "etc"]:
+        path.chmod(path.stat().st_mode & ~0o222)  # as read-only as CI's copy
+    return bundle
+
+
+def test_a_bundle_runs_from_an_instance_folder_it_leaves_untouched(tmp_path: Path) -> None:
+    bundle = fake_bundle(tmp_path)
+    assert find_px4_build(bundle) == bundle.resolve()
+    assert find_px4_build(None, env={"PX4_SITL_DIR": str(bundle)}) == bundle.resolve()
+    inst = tmp_path / "work" / "px4-instance"
+    argv, cwd = px4_command(bundle, inst)
+    assert cwd == inst.resolve() and argv == [str(inst.resolve() / "bin" / "px4"), "-d", str(inst.resolve() / "etc")]
+    assert (inst / "bin" / "px4").resolve() == (bundle / "bin" / "px4").resolve()
+    assert os.readlink(inst / "bin" / "px4-param") == "px4" and os.readlink(inst / "bin" / "px4-commander") == "px4"
+    assert (inst / "etc" / "init.d-posix" / "rcS").read_text() == "# rc\n"
+    (inst / "etc" / "init.d-posix" / "rcS").write_text("edited")  # the copy is writable, the bundle is not
+    assert (bundle / "etc" / "init.d-posix" / "rcS").read_text() == "# rc\n"
+    assert px4_command(bundle, inst)[1] == inst.resolve()  # laid out afresh on every run
+
+
+def test_survey_parameters_report_the_gimbal_and_let_the_climb_rates_through(mission: Mission) -> None:
+    params = px4.px4_parameters(mission)
+    assert params["MNT_MODE_OUT"] == "0"  # AUX output: PX4 then streams GIMBAL_DEVICE_ATTITUDE_STATUS
+    assert float(params["MPC_Z_VEL_MAX_UP"]) >= float(params["MPC_Z_V_AUTO_UP"])
+    assert float(params["MPC_Z_VEL_MAX_DN"]) >= float(params["MPC_Z_V_AUTO_DN"])
+
+
 def test_speed_factor_is_bounded(tmp_path: Path) -> None:
     with pytest.raises(SitlError, match="speed factor"):
         Px4Options(build_dir=tmp_path, speed_factor=20.0)
@@ -192,6 +229,23 @@ def test_telemetry_to_flight_matches_the_flown_track(mission: Mission, speed_fac
         assert db.side_overlap_min == pytest.approx(da.side_overlap_min, abs=0.005)
 
 
+def test_triggers_lost_on_the_link_are_put_back_from_their_sequence_numbers(mission: Mission) -> None:
+    """At speed 5 on 2 cores the UDP link drops ~3 % of CAMERA_TRIGGER messages (seq 0…254 arrived as 247):
+    the photos were taken; a gap in ``seq`` puts them back between their neighbours."""
+    truth = fly_kinematic(mission, 0)
+    messages = synthetic_telemetry(mission, truth)
+    triggers = [k for k, m in enumerate(messages) if m.get_type() == "CAMERA_TRIGGER"]
+    lost = {triggers[3], triggers[5], triggers[6]}  # one alone, two in a row, inside the first strip
+    flight = telemetry_to_flight(telemetry_from([m for k, m in enumerate(messages) if k not in lost]), mission, 0)
+    assert len(flight.shots) == len(truth.shots) and len(flight.taken) == len(truth.taken)
+    for k in (3, 5, 6):  # evenly spaced in time between the neighbours: on the leg, within a fraction of a spacing
+        got, want = flight.shots[k], truth.shots[k]
+        assert got.leg_index == want.leg_index
+        assert math.hypot(got.x_m - want.x_m, got.y_m - want.y_m) < 0.2 * mission.legs[want.leg_index].capture.distance_m
+    far = [m for k, m in enumerate(messages) if k not in set(triggers[20:30])]  # 10 in a row: not guessed
+    assert len(telemetry_to_flight(telemetry_from(far), mission, 0).shots) == len(truth.shots) - 10
+
+
 def test_telemetry_without_positions_is_an_incomplete_flight(mission: Mission) -> None:
     flight = telemetry_to_flight(telemetry_from([]), mission, 0)
     assert not flight.completed and flight.rows == [] and "no GLOBAL_POSITION_INT" in flight.notes[0]
@@ -212,10 +266,12 @@ def free_udp_port() -> int:
         return sock.getsockname()[1]
 
 
-def vehicle(port: int, replay: list, stop: threading.Event) -> None:
-    """Ground idle until armed and started, then replay the flight and go quiet."""
+def vehicle(port: int, replay: list, stop: threading.Event, deny_starts: int = 0) -> None:
+    """Ground idle until armed and started (denying the first ``deny_starts`` MISSION_STARTs as PX4 does
+    before the navigator has validated the upload), then replay the flight and go quiet."""
     conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
     armed = started = False
+    denied = 0
     boot_ms = 240_000
     while not stop.is_set() and not started:
         boot_ms += 50
@@ -224,7 +280,10 @@ def vehicle(port: int, replay: list, stop: threading.Event) -> None:
         prearm_ok = px4.MAV_SYS_STATUS_PREARM_CHECK if boot_ms > 241_000 else 0  # checks pass after 1 s
         conn.mav.sys_status_send(px4.MAV_SYS_STATUS_PREARM_CHECK, 0, prearm_ok, 0, 12000, -1, -1, 0, 0, 0, 0, 0, 0)
         m = conn.recv_match(type="COMMAND_LONG", blocking=True, timeout=0.05)
-        if m is not None:
+        if m is not None and m.command == px4.MAV_CMD_MISSION_START and denied < deny_starts:
+            denied += 1
+            conn.mav.command_ack_send(m.command, px4.MAV_RESULT_DENIED)
+        elif m is not None:
             conn.mav.command_ack_send(m.command, 0)
             armed |= m.command == px4.MAV_CMD_COMPONENT_ARM_DISARM
             started |= m.command == px4.MAV_CMD_MISSION_START
@@ -237,15 +296,17 @@ def vehicle(port: int, replay: list, stop: threading.Event) -> None:
 
 
 @pytest.mark.network
-def test_runner_records_until_landed_against_a_mavlink_peer() -> None:
-    """wait ready → arm → mission start → record until landed, against a pymavlink vehicle over UDP."""
+def test_runner_records_until_landed_against_a_mavlink_peer(tmp_path: Path) -> None:
+    """wait ready → arm → mission start (denied twice first) → record until landed, against a pymavlink vehicle
+    over UDP; the tlog we write holds what was received."""
     mission = plan_survey(load_area(SMALL), load_camera("generic"), PlanSettings(altitude_m=40, directions=("nadir",)))
     truth = fly_kinematic(mission, 0)
     replay = synthetic_telemetry(mission, truth)
     port = free_udp_port()
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=254, source_component=190)
+    tlog = px4.record_tlog(conn, tmp_path / "t.tlog")
     stop = threading.Event()
-    peer = threading.Thread(target=vehicle, args=(port, replay, stop), daemon=True)
+    peer = threading.Thread(target=vehicle, args=(port, replay, stop, 2), daemon=True)
     peer.start()
     try:
         px4._wait_ready(conn, RunningVehicle(), timeout_s=20.0)
@@ -256,8 +317,25 @@ def test_runner_records_until_landed_against_a_mavlink_peer() -> None:
     finally:
         stop.set()
         peer.join(timeout=5)
+        tlog.close()
         conn.close()
     assert tel.landed
+    log = mavutil.mavlink_connection(str(tmp_path / "t.tlog"))  # read back by pymavlink's own tlog reader
+    read: dict[str, int] = {}
+    stamps: list[float] = []
+    start_results = []
+    while (m := log.recv_match()) is not None:
+        read[m.get_type()] = read.get(m.get_type(), 0) + 1
+        stamps.append(m._timestamp)
+        if m.get_type() == "COMMAND_ACK" and m.command == px4.MAV_CMD_MISSION_START:
+            start_results.append(m.result)
+    log.close()
+    assert start_results == [px4.MAV_RESULT_DENIED, px4.MAV_RESULT_DENIED, 0]  # retried until accepted
+    assert tlog.count == sum(read.values()) > 0
+    assert read["CAMERA_TRIGGER"] == mission.summary.image_count
+    recorded = sum(1 for _, m in tel.messages if m.get_type() == "GLOBAL_POSITION_INT")
+    assert recorded <= read["GLOBAL_POSITION_INT"] <= recorded + 200  # + the ground positions before arming
+    assert stamps == sorted(stamps) and stamps[-1] - stamps[0] < 120.0  # wall-clock µs stamps of this run
     flight = telemetry_to_flight(tel, mission, 0)
     assert flight.completed
     assert len(flight.taken) == len(truth.taken) == mission.summary.image_count
@@ -268,8 +346,8 @@ PX4_DIR = os.environ.get("PX4_SITL_DIR")
 
 
 @pytest.mark.sitl
-@pytest.mark.skipif(not PX4_DIR, reason="PX4 SITL not available: set PX4_SITL_DIR to a PX4-Autopilot tree or its "
-                                        "build/px4_sitl_default (built with `make px4_sitl_default`)")
+@pytest.mark.skipif(not PX4_DIR, reason="PX4 SITL not available: set PX4_SITL_DIR to the bundle (../shared/px4-sitl), "
+                                        "a PX4-Autopilot tree or its build/px4_sitl_default")
 def test_px4_flies_a_small_sortie(mission: Mission, tmp_path: Path) -> None:
     from ofs_mission.sitl.dryrun import dry_run
 
@@ -279,4 +357,10 @@ def test_px4_flies_a_small_sortie(mission: Mission, tmp_path: Path) -> None:
     assert s.completed and s.photos_missed == 0
     assert s.photos_taken >= s.photos_planned - 1
     assert s.flight_time_flown_s == pytest.approx(s.flight_time_planned_s, rel=0.5)
-    assert (tmp_path / "flightlog.csv").exists() and (tmp_path / "telemetry_sortie0.tlog").exists()
+    assert (tmp_path / "flightlog.csv").exists()
+    log = mavutil.mavlink_connection(str(tmp_path / "telemetry_sortie1.tlog"))
+    kinds = set()
+    while (m := log.recv_match()) is not None:
+        kinds.add(m.get_type())
+    log.close()
+    assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "CAMERA_TRIGGER"} <= kinds

@@ -66,6 +66,19 @@ def test_scene_triangles_are_outward_and_non_degenerate(scene):
         assert np.all(normals[roofs][:, 2] > 0.99)  # flat roofs face the sky
     ground = np.isin(scene.mesh.material, [material_id("asphalt"), material_id("field")])
     assert np.allclose(normals[ground], [0, 0, 1])
+    # walls: a step along the normal leaves the building the wall belongs to, a step against it enters it
+    trees = np.isin(scene.mesh.material, [material_id("foliage"), material_id("bark")])
+    walls = np.flatnonzero((np.abs(normals[:, 2]) < 0.01) & ~trees)  # a crown may reach into a building
+    centres = scene.mesh.corners().mean(axis=1)[walls]
+    out_pts, in_pts = centres + 0.05 * normals[walls], centres - 0.05 * normals[walls]
+    on_building = np.zeros(len(walls), dtype=bool)
+    outward = np.zeros(len(walls), dtype=bool)
+    for box in scene.solids():
+        mine = box.contains(centres, margin_m=1e-3)
+        on_building |= mine
+        outward |= mine & box.contains(in_pts) & ~box.contains(out_pts)
+    assert on_building.sum() > 100  # the block scene has many building walls
+    assert np.all(outward[on_building]), f"{int((~outward[on_building]).sum())} building walls face inward"
 
 
 def test_scene_files_round_trip_and_area_is_plannable(scene, scene_dir):

@@ -1,0 +1,88 @@
+"""CPU rasteriser speed: one training iteration (SH3 colour, forward + backward + Adam) on one view.
+
+Issue 13 targets on 2 cores: 100 k Gaussians at 320×240 ≤ 0.2 s / iteration, at 640×480 ≤ 0.45 s;
+anchors of an earlier numba rasteriser: 0.27 / 0.46 / 0.90 s at 160×120 / 320×240 / 640×480. The scene is
+what training starts from: Gaussians on a gently undulating 120×90 m surface seen from 60 m with an oblique
+camera, isotropic with the mean 3-NN distance as scale, opacity 0.1 (the densest state: later in training
+opacities grow and the per-pixel walk stops earlier). ``overlaps`` are Gaussian–tile pairs, ``covered px``
+pixels with alpha > 0; ``CPU s`` is process CPU time (both threads), which is steadier than wall time on a
+shared machine. Stage columns are wall seconds of the numba kernels inside the iteration.
+
+    .venv/bin/python benchmarks/bench_raster.py [--gaussians 100000] [--sizes 160x120,320x240,640x480] [--reps 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import resource
+import statistics
+import time
+
+import numpy as np
+
+
+def scene(n: int, seed: int = 0, color: str = "sh3"):  # type: ignore[no-untyped-def]
+    from ofs_mission.recon.splat.model import GaussianModel
+
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform([-60, -45], [60, 45], (n, 2))
+    z = 2.0 * np.sin(xy[:, 0] / 9.0) * np.cos(xy[:, 1] / 7.0) + rng.normal(0, 0.3, n)
+    return GaussianModel.from_points(np.column_stack([xy, z]), rng.uniform(0, 1, (n, 3)), color, 1)
+
+
+def camera(width: int, height: int):  # type: ignore[no-untyped-def]
+    from ofs_mission.recon.splat.rasterizer import Camera
+
+    pitch = math.radians(60.0)  # looking down 60° below the horizon, from 60 m, south of the centre
+    rot = np.array([[1, 0, 0], [0, -math.sin(pitch), -math.cos(pitch)], [0, math.cos(pitch), -math.sin(pitch)]])
+    centre = np.array([0.0, -60.0 / math.tan(pitch), 60.0])
+    f = 0.75 * width
+    return Camera.from_matrices([[f, 0, width / 2], [0, f, height / 2], [0, 0, 1]],
+                                np.hstack([rot, (-rot @ centre)[:, None]]), width, height)
+
+
+def iteration(model, opt, cam, target):  # type: ignore[no-untyped-def]
+    from ofs_mission.recon.splat.losses import photometric_loss
+    from ofs_mission.recon.splat.rasterizer import render
+
+    res = render(cam, model.means, model.quats, model.log_scales, model.opacities(), model.colors(cam.centre, 3))
+    photometric_loss(res.image, target).backward()
+    opt.step()
+    opt.zero_grad(set_to_none=True)
+    return res
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--gaussians", type=int, default=100_000)
+    parser.add_argument("--sizes", default="160x120,320x240,640x480")
+    parser.add_argument("--reps", type=int, default=5)
+    parser.add_argument("--color", choices=["sh3", "compact"], default="sh3")
+    args = parser.parse_args()
+    import torch
+
+    model = scene(args.gaussians, color=args.color)
+    opt = torch.optim.Adam(model.parameters(), lr=1e-4, eps=1e-15, fused=True)
+    print(f"{args.gaussians:,} Gaussians, SH degree 3 ({args.color}), forward + backward + Adam, median of {args.reps} "
+          f"after one warm-up; torch {torch.get_num_threads()} threads")
+    print("| size | s / iteration (wall) | CPU s | overlaps | covered px | overlaps / covered px |")
+    print("|---|---|---|---|---|---|")
+    for size in args.sizes.split(","):
+        w, h = (int(v) for v in size.split("x"))
+        cam = camera(w, h)
+        target = torch.rand(h, w, 3)
+        iteration(model, opt, cam, target)
+        walls, cpus = [], []
+        for _ in range(args.reps):
+            t0, c0 = time.perf_counter(), time.process_time()
+            res = iteration(model, opt, cam, target)
+            walls.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
+        print(f"| {w}×{h} | {statistics.median(walls):.3f} | {statistics.median(cpus):.3f} | {res.overlaps:,} | "
+              f"{res.covered_px:,} | {res.overlaps / max(res.covered_px, 1):.1f} |")
+    print(f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
+
+
+if __name__ == "__main__":
+    main()

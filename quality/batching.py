@@ -1,0 +1,73 @@
+"""From observation rows to model inputs: region descriptors and padded per-view feature tensors.
+
+A region keeps at most ``max_views`` views (largest pixel footprint first, then view index, so the
+choice is deterministic); the rest of its slots are padding marked invalid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ofs_mission.quality.association import Association
+from ofs_mission.quality.features_geometry import GEOMETRY_COLUMNS
+from ofs_mission.quality.regions import RegionSet
+
+REGION_COLUMNS = ("x_rel", "y_rel", "z_rel", "normal_x", "normal_y", "normal_z", "linearity", "planarity",
+                  "scattering", "log10_radius_m", "log10_points", "conf_mean", "conf_min", "conf_std",
+                  "log10_views", "incidence_mean_deg", "gsd_min_m", "angular_spread_deg")
+
+
+def region_descriptors(regions: RegionSet, assoc: Association, geometry: np.ndarray) -> np.ndarray:
+    """(N, len(REGION_COLUMNS)) position (centred, scaled by the scene's extent), shape and observation stats."""
+    c = regions.centres()
+    extent = max(float(np.ptp(c, axis=0).max()) if len(c) else 1.0, 1.0)
+    pos = (c - c.mean(0)) / extent if len(c) else c
+    shape = np.array([r.shape_features() for r in regions.regions]).reshape(-1, 3)
+    stats = np.array([[np.log10(r.radius_m), np.log10(r.point_count), r.confidence.mean, r.confidence.min,
+                       r.confidence.std] for r in regions.regions]).reshape(-1, 5)
+    n = len(regions)
+    counts = assoc.view_counts()
+    inc = geometry[:, GEOMETRY_COLUMNS.index("incidence_deg")]
+    gsd = geometry[:, GEOMETRY_COLUMNS.index("gsd_m")]
+    spread = geometry[:, GEOMETRY_COLUMNS.index("angular_spread_deg")]
+    inc_mean = np.bincount(assoc.region, inc, minlength=n) / np.maximum(counts, 1)
+    gsd_min = np.full(n, 0.0)
+    spread_r = np.zeros(n)
+    if len(assoc):
+        gsd_min = np.full(n, np.inf)
+        np.minimum.at(gsd_min, assoc.region, gsd)
+        gsd_min[counts == 0] = 0.0
+        spread_r[assoc.region] = spread
+    obs = np.column_stack([np.log10(np.maximum(counts, 1)), inc_mean, gsd_min, spread_r])
+    return np.column_stack([pos, regions.normals(), shape, stats, obs]).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class PackedViews:
+    """(N, V, F) arrays per branch, the (N, V) valid mask and the observation row of each slot (−1: padding)."""
+
+    geometry: np.ndarray
+    image: np.ndarray
+    valid: np.ndarray
+    rows: np.ndarray
+
+
+def pack_views(assoc: Association, geometry: np.ndarray, image: np.ndarray, max_views: int = 32) -> PackedViews:
+    """Pad each region's observation rows into fixed ``max_views`` slots."""
+    n = assoc.n_regions
+    rows = np.full((n, max_views), -1, int)
+    for region in range(n):
+        own = assoc.rows_of(region)
+        own = own[np.lexsort((assoc.view[own], -assoc.footprint_px[own]))][:max_views]
+        rows[region, :len(own)] = own
+    valid = rows >= 0
+    return PackedViews(_gather(geometry, rows, valid), _gather(image, rows, valid), valid, rows)
+
+
+def _gather(features: np.ndarray, rows: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """(N, V, F) features of the slots' rows, zeros in padding slots."""
+    out = np.zeros((*rows.shape, features.shape[1]), np.float32)
+    out[valid] = features[rows[valid]]
+    return out

@@ -1,0 +1,77 @@
+"""One scene's training samples on disk: ``<scene>.npz`` (arrays) with the regions in ``ofs.regions/1``.
+
+What ``ofs quality dataset`` will write per completed run and ``ofs quality train`` will read: region
+descriptors, padded view features and mask, the observation rows, Base labels, and optional Sparse
+targets, plus the feature column names so a file built with other columns is refused, not misread.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ofs_mission.fileio import atomic_write_bytes
+from ofs_mission.quality import regions_io
+from ofs_mission.quality.batching import REGION_COLUMNS
+from ofs_mission.quality.errors import QualityError
+from ofs_mission.quality.features_geometry import GEOMETRY_COLUMNS
+from ofs_mission.quality.features_image import IMAGE_COLUMNS
+from ofs_mission.quality.regions import RegionSet
+from ofs_mission.quality.samples import SceneSamples
+
+SCHEMA = "ofs.quality-samples/1"
+
+
+@dataclass(frozen=True)
+class StoredScene:
+    """The arrays of one scene as the trainer reads them."""
+
+    name: str
+    regions: RegionSet
+    descriptors: np.ndarray  # (N, R)
+    geometry: np.ndarray  # (N, V, G)
+    image: np.ndarray  # (N, V, I)
+    valid: np.ndarray  # (N, V)
+    region_log10_mse: np.ndarray  # (N,), NaN where unobserved
+    view_log10_mse: np.ndarray  # (N, V), NaN in padding
+
+
+def save_scene(path: str | Path, name: str, samples: SceneSamples) -> None:
+    """Write one scene's samples (needs Base labels) atomically as a compressed npz."""
+    if samples.labels is None:
+        raise QualityError(f"scene {name}: no Base labels (error maps) to store")
+    rows = samples.packed.rows
+    view = np.full(rows.shape, np.nan, np.float32)
+    view[rows >= 0] = samples.labels.view_log10_mse[rows[rows >= 0]]
+    meta = {"schema": SCHEMA, "name": name, "columns": _columns(samples.image.shape[1]),
+            "regions": regions_io.to_dict(samples.regions)}
+    buf = io.BytesIO()
+    np.savez_compressed(buf, meta=np.array(json.dumps(meta, allow_nan=False)), descriptors=samples.descriptors,
+                        geometry=samples.packed.geometry, image=samples.packed.image, valid=samples.packed.valid,
+                        region_log10_mse=samples.labels.region_log10_mse.astype(np.float32), view_log10_mse=view)
+    atomic_write_bytes(Path(path), buf.getvalue())
+
+
+def load_scene(path: str | Path) -> StoredScene:
+    """Read a file written by ``save_scene``; a file with other feature columns is refused."""
+    try:
+        with np.load(Path(path), allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+        meta = json.loads(str(arrays.pop("meta")))
+    except (OSError, KeyError, ValueError) as exc:
+        raise QualityError(f"{path}: not a quality samples file ({exc})") from None
+    if meta.get("schema") != SCHEMA:
+        raise QualityError(f"{path}: not an {SCHEMA} file")
+    if meta.get("columns") != _columns(arrays["image"].shape[-1]):
+        raise QualityError(f"{path}: built with other feature columns; rebuild it with this version")
+    return StoredScene(name=meta["name"], regions=regions_io.from_dict(meta["regions"]), **arrays)
+
+
+def _columns(image_width: int) -> dict[str, list[str]]:
+    """Column names; image columns past ``IMAGE_COLUMNS`` are encoder embeddings."""
+    extra = [f"encoder_{k}" for k in range(image_width - len(IMAGE_COLUMNS))]
+    return {"region": list(REGION_COLUMNS), "geometry": list(GEOMETRY_COLUMNS), "image": [*IMAGE_COLUMNS, *extra]}

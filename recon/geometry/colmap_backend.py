@@ -1,0 +1,59 @@
+"""The default backend: COLMAP (pycolmap, CPU) with known poses first.
+
+Per chunk: copy the features database, match the chunk's footprint pairs with geometric
+verification, triangulate with the prior poses, then rounds of pose-prior bundle adjustment and
+retriangulation, then point filtering. The chunk model stays in the priors' ENU frame.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from pathlib import Path
+
+import pycolmap
+
+from ofs_mission.recon.geometry import colmap_ops as ops
+from ofs_mission.recon.geometry.backend import ChunkJob, ChunkResult
+
+
+class ColmapBackend:
+    """SIFT + spatial matching + triangulation with priors + pose-prior BA (pycolmap)."""
+
+    name = "colmap"
+
+    def versions(self) -> dict[str, str]:
+        """pycolmap and COLMAP versions."""
+        return {"pycolmap": pycolmap.__version__, "colmap": str(pycolmap.COLMAP_version)}
+
+    def solve(self, job: ChunkJob) -> ChunkResult:
+        """Reconstruct one chunk into ``job.work_dir`` (``database.db`` + ``model/``)."""
+        ops.quiet()
+        work = Path(job.work_dir)
+        work.mkdir(parents=True, exist_ok=True)
+        db = work / "database.db"
+        timings: dict[str, float] = {}
+        t = time.perf_counter()
+        shutil.copyfile(job.features_db, db)
+        ops.match_pairs(db, job.pairs, work / "pairs.txt", job.options)
+        timings["match"] = time.perf_counter() - t
+        t = time.perf_counter()
+        rec = ops.model_from_priors(db, job.priors)
+        rec = ops.triangulate(rec, db, Path(job.image_dir), work / "scratch", job.options)
+        timings["triangulate"] = time.perf_counter() - t
+        t = time.perf_counter()
+        for _ in range(job.options.ba_rounds):
+            if rec.num_points3D() == 0:
+                break
+            ops.filter_points(rec, job.options, job.priors)  # outliers out before they pull on poses
+            ops.pose_prior_ba(rec, job.priors, job.options)
+            rec = ops.triangulate(rec, db, Path(job.image_dir), work / "scratch", job.options)
+        timings["bundle_adjust"] = time.perf_counter() - t
+        removed = ops.filter_points(rec, job.options, job.priors)
+        model = work / "model"
+        model.mkdir(exist_ok=True)
+        rec.write_binary(str(model))
+        shutil.rmtree(work / "scratch", ignore_errors=True)
+        return ChunkResult(chunk_id=job.chunk_id, model_dir=str(model), database=str(db), timings_s=timings,
+                           stats={"pairs": len(job.pairs), "points": rec.num_points3D(),
+                                  "filtered_observations": removed})

@@ -1,0 +1,44 @@
+"""Settings of the geometry stage, one frozen dataclass that crosses process (and Ray) boundaries."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+from ofs_mission.errors import ReconstructionError
+
+
+@dataclass(frozen=True, kw_only=True)
+class GeometryOptions:
+    """SIFT, pairing, bundle adjustment, filtering and chunking settings (units in the names)."""
+
+    max_features: int = 2048
+    first_octave: int = -1
+    pair_neighbours: int = 12
+    min_pair_score: float = 0.1
+    ba_rounds: int = 2
+    ba_max_iterations: int = 50
+    merge_ba_rounds: int = 1  # pose-prior BA rounds on the merged model (several chunks only)
+    gnss_sigma_m: float = 1.5
+    height_sigma_m: float = 0.5
+    max_reproj_error_px: float = 2.0
+    min_tri_angle_deg: float = 1.5
+    chunk_images: int = 250
+    chunk_margin_m: float | None = None  # None: half the median footprint width
+    threads: int = 0  # 0: all cores this process may use
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.max_features < 64:
+            raise ReconstructionError(f"max_features must be ≥ 64, got {self.max_features}")
+        if self.pair_neighbours < 1:
+            raise ReconstructionError(f"pair_neighbours must be ≥ 1, got {self.pair_neighbours}")
+        if self.ba_rounds < 0 or self.merge_ba_rounds < 0 or self.ba_max_iterations < 1:
+            raise ReconstructionError("BA rounds must be ≥ 0 and ba_max_iterations ≥ 1")
+        if self.gnss_sigma_m <= 0 or self.height_sigma_m <= 0:
+            raise ReconstructionError("GNSS and height sigmas must be positive")
+        if self.chunk_images < 3:
+            raise ReconstructionError(f"chunk_images must be at least 3, got {self.chunk_images}")
+
+    def to_dict(self) -> dict:
+        """JSON form (recorded in geometry.json)."""
+        return asdict(self)
