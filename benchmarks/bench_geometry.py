@@ -52,11 +52,12 @@ def main() -> None:
                               check=True, capture_output=True, text=True)
         rows.append(json.loads(done.stdout.strip().splitlines()[-1]))
         print(json.dumps(rows[-1]), file=sys.stderr)
-    print("| images | chunks | pairs | wall s | CPU s | wall s / image | peak MB | registered | points |"
-          "\n|---|---|---|---|---|---|---|---|---|")
+    print("| images | chunks | pairs | wall s | CPU s | wall s / image | CPU s / image | peak MB | registered "
+          "| points |\n|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['images']} | {r['chunks']} | {r['pairs']} | {r['wall_s']:.0f} | {r['cpu_s']:.0f} | "
-              f"{r['wall_s'] / r['images']:.3f} | {r['peak_mb']:.0f} | {r['registered']} | {r['points']} |")
+              f"{r['wall_s'] / r['images']:.3f} | {r['cpu_s'] / r['images']:.2f} | {r['peak_mb']:.0f} | "
+              f"{r['registered']} | {r['points']} |")
     for r in rows:
         stages = ", ".join(f"{k} {v:.0f}" for k, v in r["stages"].items())
         print(f"{r['images']} images, stage wall s: {stages}")

@@ -1,18 +1,14 @@
-"""Write an output directory atomically: build it in a hidden sibling, then move each entry into place.
-
-On any failure the sibling is removed, so OUT never holds a partial result.
-"""
+"""OUT is written atomically: built in a hidden sibling (``fileio.staged_directory``), then moved into
+place; on any failure the sibling is removed, so OUT never holds a partial result."""
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 from ofs_mission.errors import ReconstructionError
+from ofs_mission.fileio import staged_directory
 
 OUTPUT_NAMES = ("geometry.json", "points.ply", "sparse", "database.db", "geometry.png")
 
@@ -29,24 +25,6 @@ def check_output(out_dir: str | Path, force: bool) -> None:
 
 @contextmanager
 def staged_output(out_dir: str | Path) -> Iterator[Path]:
-    """Yield a temporary directory; on success its entries replace those of ``out_dir``."""
-    out = Path(out_dir)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent))
-    created = False
-    try:
+    """Yield a staging directory beside ``out_dir``; on success it replaces OUT's entries, geometry.json last."""
+    with staged_directory(Path(out_dir), last=("geometry.json",)) as stage:
         yield stage
-        if not out.exists():
-            out.mkdir()
-            created = True
-        for entry in sorted(stage.iterdir()):
-            target = out / entry.name
-            if target.is_dir() and not target.is_symlink():
-                shutil.rmtree(target)
-            os.replace(entry, target)
-    except BaseException:
-        if created:
-            shutil.rmtree(out, ignore_errors=True)
-        raise
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)

@@ -113,7 +113,7 @@ def test_geometry_outputs_are_consistent(base):
             assert np.allclose(c, e["centre_m"], atol=1e-6)
             assert e["centre_change_m"] == pytest.approx(np.linalg.norm(c - e["prior_centre_m"]), abs=1e-6)
     assert (out / "geometry.png").stat().st_size > 10_000 and (out / "database.db").exists()
-    assert not [p for p in out.parent.iterdir() if p.name.endswith(".partial")]
+    assert not [p for p in out.parent.iterdir() if ".staging-" in p.name]
 
 
 def test_chunks_overlap_and_merge_by_sim3(world, chunked):
@@ -173,7 +173,7 @@ def test_cli_geometry_bad_input_is_one_line_and_leaves_nothing(world, tmp_path, 
     (other / "captures.json").write_text(json.dumps(doc))
     assert main(["recon", "geometry", str(other), "-o", str(out)]) == 2
     assert "does not match the manifest camera" in capsys.readouterr().err
-    assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.endswith(".partial")]
+    assert not out.exists() and not [p for p in tmp_path.iterdir() if ".staging-" in p.name]
 
 
 @pytest.fixture(scope="module")
