@@ -13,12 +13,12 @@ from typing import Any
 import numpy as np
 
 from ofs_mission.captures import CaptureRecord
-from ofs_mission.geo.footprint import camera_axes
 from ofs_mission.geo.frame import LocalFrame
+from ofs_mission.recon.geometry.priors import PinholeArrays, rotation_from_gimbal
 
 
 @dataclass(frozen=True, kw_only=True)
-class View:
+class View(PinholeArrays):
     """One image: name, centre [m], world→camera rotation (row-major 3×3) and intrinsics [px]."""
 
     name: str
@@ -36,8 +36,7 @@ class View:
                     height_px: int, fx_px: float, fy_px: float | None = None, cx_px: float | None = None,
                     cy_px: float | None = None) -> View:
         """A view at ``centre_m`` looking along gimbal yaw/pitch (roll 0)."""
-        forward, right, up = camera_axes(yaw_deg, pitch_deg)
-        r = np.vstack([right, -up, forward])
+        r = rotation_from_gimbal(yaw_deg, pitch_deg)
         return cls(name=name, centre_m=tuple(float(v) for v in centre_m),  # type: ignore[arg-type]
                    rotation_wc=tuple(tuple(float(v) for v in row) for row in r),  # type: ignore[misc]
                    width_px=int(width_px), height_px=int(height_px), fx_px=float(fx_px),
@@ -58,25 +57,6 @@ class View:
         return cls(name=pose.name, centre_m=tuple(pose.centre_m), rotation_wc=tuple(map(tuple, pose.rotation_wc)),
                    width_px=pose.width_px, height_px=pose.height_px, fx_px=pose.fx_px, fy_px=pose.fy_px,
                    cx_px=pose.cx_px, cy_px=pose.cy_px)
-
-    @property
-    def centre(self) -> np.ndarray:
-        """Camera centre as an array."""
-        return np.asarray(self.centre_m, float)
-
-    @property
-    def r_wc(self) -> np.ndarray:
-        """World→camera rotation as an array."""
-        return np.asarray(self.rotation_wc, float)
-
-    @property
-    def forward(self) -> np.ndarray:
-        """Optical axis in ENU."""
-        return self.r_wc[2]
-
-    def matrix(self) -> np.ndarray:
-        """Intrinsic matrix K."""
-        return np.array([[self.fx_px, 0.0, self.cx_px], [0.0, self.fy_px, self.cy_px], [0.0, 0.0, 1.0]])
 
     def project(self, points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N, 3) world points → (N, 2) pixel coordinates and (N,) depths along the optical axis."""

@@ -17,21 +17,15 @@ from ofs_mission.geo.footprint import camera_axes
 from ofs_mission.geo.frame import LocalFrame
 
 
-@dataclass(frozen=True, kw_only=True)
-class PosePriorENU:
-    """One image's prior: name, centre [m], world→camera rotation, intrinsics [px], 1-σ position [m]."""
+class PinholeArrays:
+    """Array views of a pinhole camera's fields (``centre_m``, ``rotation_wc``, intrinsics), shared by pose types."""
 
-    name: str
     centre_m: tuple[float, float, float]
-    rotation_wc: tuple[tuple[float, ...], ...]  # 3×3, row-major
-    width_px: int
-    height_px: int
+    rotation_wc: tuple[tuple[float, ...], ...]
     fx_px: float
     fy_px: float
     cx_px: float
     cy_px: float
-    sigma_xy_m: float
-    sigma_z_m: float
 
     @property
     def centre(self) -> np.ndarray:
@@ -51,6 +45,23 @@ class PosePriorENU:
     def matrix(self) -> np.ndarray:
         """Intrinsic matrix K."""
         return np.array([[self.fx_px, 0.0, self.cx_px], [0.0, self.fy_px, self.cy_px], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True, kw_only=True)
+class PosePriorENU(PinholeArrays):
+    """One image's prior: name, centre [m], world→camera rotation, intrinsics [px], 1-σ position [m]."""
+
+    name: str
+    centre_m: tuple[float, float, float]
+    rotation_wc: tuple[tuple[float, ...], ...]  # 3×3, row-major
+    width_px: int
+    height_px: int
+    fx_px: float
+    fy_px: float
+    cx_px: float
+    cy_px: float
+    sigma_xy_m: float
+    sigma_z_m: float
 
     def position_covariance(self) -> np.ndarray:
         """3×3 diagonal covariance of the prior centre."""
