@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import TypeVar
+
 import click
+
+FC = TypeVar("FC", bound=Callable[..., object])
 
 
 class FiniteFloatRange(click.FloatRange):
@@ -61,7 +66,8 @@ def parse_sortie(text: str | int | None, count: int, *, allow_all: bool = True) 
     return number - 1
 
 
-def sortie_option(*, allow_all: bool = True, default: str | None = None, what: str = "Sortie") -> click.Option:
+def sortie_option(*, allow_all: bool = True, default: str | None = None,
+                  what: str = "Sortie") -> Callable[[FC], FC]:
     """``--sortie N`` (numbered from 1) or ``--sortie all``; see ``parse_sortie``."""
     extra = ", or 'all'" if allow_all else ""
     return click.option("--sortie", default=default, show_default=default is not None, metavar="N",
