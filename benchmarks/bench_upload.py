@@ -2,6 +2,11 @@
 through a relay that drops 10 % (and duplicates/reorders 3 %) of packets. Prints seconds (upload plus
 read-back, after the first heartbeat), retransmissions (messages sent again) and their ratio to the
 packets the relay dropped; the target is ≤ 2.5 s with 10 % loss and retransmissions ≤ 1.2 × drops.
+Last run (2 cores, load ≈ 9): 10 % loss + 3 % dup + 3 % held: 2.58 s, 644 resent / 505 dropped = 1.31; 10 % loss
+alone: 1.88 s, 481 / 471 = 1.03. The difference is the relay's hold (a packet sent only after the next one in
+its direction): in a stop-and-wait exchange nothing follows it until a timeout, so each of the ≈ 130 holds costs
+one retransmission, as a drop does, without counting as a drop (instrumented: every extra resend was a timeout
+nudge or a read-back repeat; no duplicate request was answered twice).
 
     .venv/bin/python benchmarks/bench_upload.py [--items 1000] [--repeats 3]
 """
@@ -47,11 +52,13 @@ def items(n: int) -> list[MissionItem]:
     return out
 
 
-def run(peers, n: int, loss: float, seed: int, backend: str) -> tuple[float, int, int]:  # type: ignore[no-untyped-def]
-    """(seconds, retransmissions, packets dropped) of one verified upload."""
+def run(peers, n: int, loss: float, seed: int, backend: str,  # type: ignore[no-untyped-def]
+        reorder: bool = True) -> tuple[float, int, int]:
+    """(seconds, retransmissions, packets dropped) of one verified upload (``reorder``: also 3 % duplicated and
+    3 % held back until the relay's next packet)."""
     vehicle = peers.MavsdkVehicle()
-    relay = peers.LossyRelay(vehicle.port, loss=loss, dup=0.03 if loss else 0.0, reorder=0.03 if loss else 0.0,
-                             seed=seed)
+    mix = 0.03 if loss and reorder else 0.0
+    relay = peers.LossyRelay(vehicle.port, loss=loss, dup=mix, reorder=mix, seed=seed)
     try:
         r = transport.upload(f"udpout:127.0.0.1:{relay.port}", items(n), backend=backend, timeout_s=10.0)
         assert r.verified
@@ -68,12 +75,13 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     peers = _peers()
-    cases = [("pymavlink", 0.0), ("pymavlink", 0.10), ("mavsdk", 0.0)]
+    cases = [("pymavlink", 0.0, True), ("pymavlink", 0.10, True), ("pymavlink", 0.10, False), ("mavsdk", 0.0, True)]
     rows = []
-    for backend, loss in cases:
-        runs = [run(peers, args.items, loss, seed, backend)
+    for backend, loss, reorder in cases:
+        runs = [run(peers, args.items, loss, seed, backend, reorder)
                 for seed in track(range(args.repeats), description=f"{backend} loss {loss:.0%}")]
-        rows.append((backend, loss, [r[0] for r in runs], [r[1] for r in runs], [r[2] for r in runs]))
+        label = f"{loss:.0%}" + ("" if reorder or not loss else " only")
+        rows.append((backend, label, [r[0] for r in runs], [r[1] for r in runs], [r[2] for r in runs]))
     clean = statistics.median(rows[0][2])
     table = Table(title=f"Verified upload of {args.items} items over loopback UDP (median of {args.repeats})")
     for col in ("backend", "loss", "seconds", "worst s", "× clean", "retransmissions", "dropped pkts",
@@ -82,11 +90,14 @@ def main() -> None:
     for backend, loss, secs, resent, dropped in rows:
         med = statistics.median(secs)
         ratio = f"{sum(resent) / sum(dropped):.2f}" if sum(dropped) else "-"
-        table.add_row(backend, f"{loss:.0%}", f"{med:.2f}", f"{max(secs):.2f}", f"{med / clean:.1f}",
+        table.add_row(backend, loss, f"{med:.2f}", f"{max(secs):.2f}", f"{med / clean:.1f}",
                       f"{statistics.median(resent):.0f}", f"{statistics.median(dropped):.0f}", ratio)
     Console().print(table)
     print("mavsdk retransmissions are not reported by MAVSDK (0 shown); "
           "target: ≤ 2.5 s with 10 % loss, retransmissions ≤ 1.2 × dropped")
+    print("'10 %': also 3 % duplicated and 3 % held until the relay's next packet in that direction. In a "
+          "stop-and-wait exchange nothing follows a held packet until the sender's timeout, so each hold costs one "
+          "retransmission like a drop but is not counted as one; '10 % only' is loss alone")
 
 
 if __name__ == "__main__":

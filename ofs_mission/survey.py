@@ -38,11 +38,20 @@ class DirectionPlan:
     legs: list[LegPlan]
 
 
-def choose_speed(camera: Camera, photo_spacing_m: float, user_speed: float | None) -> tuple[float, str]:
-    """``v = min(v_user, v_max_camera, s_photo / T_min)`` and which of the three binds."""
+CAPTURE_SPEED_MARGIN = 0.02  # distance triggers: PX4 SIH flies ≈ 1 % over the commanded speed (px4-sitl README)
+
+
+def choose_speed(camera: Camera, photo_spacing_m: float, user_speed: float | None,
+                 margin: float = 0.0) -> tuple[float, str]:
+    """``v = min(v_user, v_max_camera, s_photo / (T_min·(1 + margin)))`` and which of the three binds.
+
+    ``margin`` (the planner passes ``CAPTURE_SPEED_MARGIN`` for distance triggers) keeps the paper's
+    ``v ≤ s_photo / T_min`` when the vehicle flies a little fast: a distance trigger then still fires ≥ T_min
+    apart (PX4 SIH at exactly s_photo / T_min triggered every 1.97 s). Timed shots need none.
+    """
     limits = {"max_speed": camera.max_speed_m_s}
     if camera.min_capture_interval_s > 0:
-        limits["capture_interval"] = photo_spacing_m / camera.min_capture_interval_s
+        limits["capture_interval"] = photo_spacing_m / (camera.min_capture_interval_s * (1.0 + margin))
     if user_speed is not None:
         limits["user"] = user_speed
     reason = min(limits, key=lambda k: (limits[k], k != "user"))
@@ -66,7 +75,9 @@ def direction_geometry(camera: Camera, settings: PlanSettings, direction: str, g
     layout = strip_layout(fp, grid_angle_deg, settings.front_overlap, settings.side_overlap)
     if layout.photo_spacing_m <= 0.05 or layout.strip_spacing_m <= 0.05:
         raise PlanningError(f"{direction}: overlaps leave no spacing between photos or strips")
-    speed, reason = choose_speed(camera, layout.photo_spacing_m, settings.speed_m_s)
+    # timed shots fire by the clock, so a fast vehicle widens the spacing but never shortens the interval: no margin
+    speed, reason = choose_speed(camera, layout.photo_spacing_m, settings.speed_m_s, 0.0 if interval_mode else
+                                 CAPTURE_SPEED_MARGIN)
     if interval_mode:  # DJI timed shots take whole seconds: slow down so v·T stays s_photo
         rounded = layout.photo_spacing_m / math.ceil(layout.photo_spacing_m / speed - 1e-9)
         speed, reason = (rounded, "whole_second_interval") if rounded < speed - 1e-9 else (speed, reason)

@@ -10,7 +10,8 @@ from the planner's ``FlightModel``, so both time the same ramps. The camera serv
 
 Where this differs from the planner's flight-time model (``ofs_mission/flight_time.py``): the gimbal
 moves while the drone yaws (the longer of the two) instead of after it. The drone is assumed to take
-off already facing its first leg.
+off already facing its first leg. Where the model yaws during transits (PX4), the heading changes at the
+strip entry at no cost; the landing's phases and the land detector's delay are flown as the model times them.
 """
 
 from __future__ import annotations
@@ -113,6 +114,13 @@ class _Flight:
         self.t, self.pos = m.t0 + m.duration, m.p1.copy()
         return m
 
+    def hold(self, seconds: float) -> None:
+        """Stay where we are for ``seconds``."""
+        if seconds > 0:
+            times = _grid(self.t, self.t + seconds)
+            self.samples.append((times, np.repeat(self.pos[None, :], len(times), axis=0), self.heading, self.pitch))
+            self.t += seconds
+
     def turn(self, heading: float, pitch: float) -> None:
         """Yaw in place at the yaw-rate limit while the gimbal moves to ``pitch``."""
         delta = (heading - self.heading + 180.0) % 360.0 - 180.0
@@ -166,7 +174,9 @@ def fly_kinematic(mission: Mission, sortie_index: int) -> SortieFlight:
         f.move(_local(frame, w), min(w.speed_m_s, transit))
         f.event("waypoint")
     f.move(np.array([home[0], home[1], f.pos[2]]), transit)
-    f.move(np.array([home[0], home[1], 0.0]), model.descent_rate_m_s)
+    for to_alt, speed in model.descent_phases(f.pos[2]):  # PX4 slows down near the ground
+        f.move(np.array([home[0], home[1], to_alt]), speed)
+    f.hold(model.land_detect_s)  # on the ground until the autopilot has detected the landing
     f.event("land")
     return _to_flight(f, sortie_index)
 

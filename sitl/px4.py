@@ -13,6 +13,7 @@ link (UDP 14540), which also arms and starts the mission. The PX4 process we sta
 from __future__ import annotations
 
 import logging
+import math
 import os
 import shutil
 import signal
@@ -24,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ofs_mission.adapters.mavlink.items import PX4_ACCEPTANCE_RADIUS_M
 from ofs_mission.errors import SitlError
 from ofs_mission.flight_time import FlightModel
 from ofs_mission.mission import Mission
@@ -37,6 +39,7 @@ GCS_PORT, API_PORT = 14550, 14540  # where PX4 instance 0 sends its GCS and API 
 PX4_LOCAL_PORTS = (18570, 14580, 14280, 13030)  # what PX4 instance 0 binds: GCS, API, payload, gimbal links
 PX4_SITL_ENV = "PX4_SITL_DIR"
 MAX_SPEED_FACTOR = 10.0  # 20× fails preflight checks on 2 cores
+SIH_DRAG_N_PER_M_S, SIH_MASS_KG, G = 1.0, 1.0, 9.80665  # SIH_KDV, SIH_MASS defaults (the SIH quad)
 MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_MISSION_START = 400, 300
 MAV_RESULT_DENIED, MAV_RESULT_TEMPORARILY_REJECTED = 2, 1
 START_RETRY_S = 15.0  # wall seconds to retry MISSION_START while the navigator validates the upload
@@ -90,9 +93,22 @@ def px4_parameters(mission: Mission) -> dict[str, str]:
         "MPC_Z_V_AUTO_UP": cam.climb_rate_m_s, "MPC_Z_V_AUTO_DN": cam.descent_rate_m_s,
         # the auto climb/descent speeds are clamped by these (defaults 3 / 1.5 m/s)
         "MPC_Z_VEL_MAX_UP": max(3.0, cam.climb_rate_m_s), "MPC_Z_VEL_MAX_DN": max(1.5, cam.descent_rate_m_s),
+        "MPC_TKO_SPEED": cam.climb_rate_m_s,  # the take-off climbs at the climb rate (default 1.5 m/s)
+        "NAV_ACC_RAD": PX4_ACCEPTANCE_RADIUS_M,  # the acceptance radius the strips' run-outs allow for
+        "MPC_TILTMAX_AIR": sih_tilt_for(cam.max_speed_m_s),  # SIH's drag caps 45° of tilt at 9.8 m/s
+        # SIH's drag makes the quad trail its trajectory by > 2 m while accelerating; at the default 2 m PX4 then
+        # stops the trajectory to wait for it (4–5 s crawls at strip entries, +7 % flight time in SITL)
+        "MPC_XY_ERR_MAX": 10.0,
         "COM_RCL_EXCEPT": 4, "NAV_DLL_ACT": 0,  # no RC and no GCS link loss action in a dry run
     }
     return {k: f"{v:g}" if isinstance(v, float) else str(v) for k, v in params.items()}
+
+
+def sih_tilt_for(speed_m_s: float, margin_deg: float = 5.0) -> float:
+    """Tilt (°) the SIH quad needs to hold ``speed_m_s`` against its linear drag, plus room to accelerate: at
+    PX4's default 45° it tops out at g·m/k = 9.8 m/s, below the airframe's planned transit speed."""
+    need = math.degrees(math.atan(speed_m_s * SIH_DRAG_N_PER_M_S / (SIH_MASS_KG * G)))
+    return round(min(70.0, max(45.0, need + margin_deg)), 1)
 
 
 def px4_environment(mission: Mission, speed_factor: float = 1.0,
@@ -220,6 +236,7 @@ def fly_px4(mission: Mission, sortie_index: int, options: Px4Options, work_dir: 
     items = mission_items(mission, sortie_index, firmware="px4")
     with stop_on_sigterm(), Px4Process(options, mission, work_dir / f"px4_sortie{sortie_index + 1}.log") as px4:
         conn = mavutil.mavlink_connection(f"udpin:0.0.0.0:{API_PORT}", source_system=254, source_component=190)
+        _enlarge_receive_buffer(conn)
         tlog = record_tlog(conn, work_dir / f"telemetry_sortie{sortie_index + 1}.tlog")
         try:
             say("waiting for PX4 to be ready to arm")
@@ -238,6 +255,17 @@ def fly_px4(mission: Mission, sortie_index: int, options: Px4Options, work_dir: 
         flight.completed = False
         flight.notes.append(f"no landing within {limit_s:.0f} simulated seconds")
     return flight
+
+
+RECEIVE_BUFFER_BYTES = 8 << 20
+
+
+def _enlarge_receive_buffer(conn: Any) -> None:
+    """An 8 MiB socket buffer: PX4 streams ~250 messages/s at speed 5, and with the default 208 KiB a busy
+    recorder lost ~3 % of CAMERA_TRIGGER messages (the kernel caps the size at net.core.rmem_max)."""
+    sock = getattr(conn, "port", None)
+    if isinstance(sock, socket.socket):
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
 
 
 def _wait_ready(conn: Any, px4: Px4Process, timeout_s: float) -> None:

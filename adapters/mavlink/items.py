@@ -37,6 +37,14 @@ GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})  # x/y are lat/lon · 1e7 in the
 MOUNT_MODE_MAVLINK_TARGETING = 2
 GIMBAL_FLAGS_ROLL_PITCH_LOCK = 4 | 8  # GIMBAL_MANAGER_FLAGS_ROLL_LOCK | PITCH_LOCK: pitch is earth-frame
 FIRMWARES = ("px4", "ardupilot")
+PX4_ACCEPTANCE_RADIUS_M = 2.0  # NAV_ACC_RAD (PX4's default, set at boot by the SITL runner): a waypoint counts as
+# reached this far short of it, so the exit of a strip is accepted ≈ 2 m before its last photo
+PX4_TRIGGER_OVERSHOOT_M = 0.2  # PX4's distance trigger fires on the first position past the distance and restarts
+# from there: every spacing came out 0.1–0.35 m long in SITL (5–15 m/s), ≈ 0.3 overlap points; so ask this much less
+RUNOUT_PHASE_M = 5.0  # room for the distance trigger's phase error past the exit (see runout_m)
+RUNIN_M = 6.0  # a run-in on the strip's line before its entry: PX4 corners there and crosses the entry straight,
+# so the first photo (taken where the entry is accepted) is on the line; coming in from the side it was 1.6 m off
+# and the first pair of a side-looking oblique lost 2 overlap points
 
 
 def f32(value: float) -> float:
@@ -157,11 +165,17 @@ def _spacing_m(leg: Leg) -> float:
     return leg.capture.distance_m if leg.capture.distance_m > 0 else leg.capture.interval_s * leg.speed_m_s
 
 
+def trigger_distance_m(leg: Leg, firmware: str) -> float:
+    """DO_SET_CAM_TRIGG_DIST's distance: the photo spacing, less PX4's overshoot on PX4."""
+    spacing = _spacing_m(leg)
+    return spacing - PX4_TRIGGER_OVERSHOOT_M if firmware == "px4" and spacing > 4 * PX4_TRIGGER_OVERSHOOT_M else spacing
+
+
 def _start_capture(b: _Builder, leg: Leg) -> None:
     if _interval_capture(b, leg):
         b.do(IMAGE_START_CAPTURE, 0.0, leg.capture.interval_s, 0.0, 0.0)
     else:  # p3 = 1: one photo at once, so the strip entry is covered (ArduPilot #13779)
-        b.do(DO_SET_CAM_TRIGG_DIST, _spacing_m(leg), 0.0, 1.0, 0.0)
+        b.do(DO_SET_CAM_TRIGG_DIST, trigger_distance_m(leg, b.firmware), 0.0, 1.0, 0.0)
 
 
 def _stop_capture(b: _Builder, leg: Leg) -> None:
@@ -169,8 +183,25 @@ def _stop_capture(b: _Builder, leg: Leg) -> None:
         b.do(IMAGE_STOP_CAPTURE, 0.0)
     else:
         b.do(DO_SET_CAM_TRIGG_DIST, 0.0, 0.0, 0.0, 0.0)
-        if b.firmware == "px4":  # PX4 accepts the exit within its acceptance radius, before the distance
-            b.do(DO_DIGICAM_CONTROL, 0.0, 0.0, 0.0, 0.0, x=1)  # trigger's last shot: take that one here
+
+
+def runout_m(leg: Leg) -> float:
+    """How far past a strip's exit PX4 keeps its distance trigger on: the acceptance radius plus room for the
+    trigger's phase (5 m, at most half a spacing). The first photo is taken where the entry is accepted, and
+    each shot lands a little past its distance, so the last one lands up to ≈ 3 m past the exit; stopping at the
+    exit itself (accepted 2 m early) lost it, and a DO_DIGICAM shot there came < T_min after the one before.
+    Less than a spacing past the last photo, the run-out never adds one."""
+    return min(RUNOUT_PHASE_M, 0.5 * _spacing_m(leg)) + PX4_ACCEPTANCE_RADIUS_M
+
+
+def _along_strip(leg: Leg, from_exit: bool, metres: float) -> tuple[float, float]:
+    """(lat, lon) ``metres`` past the exit (or before the entry) along the strip (linear in degrees: exact to
+    < 1 mm over a strip)."""
+    a, b = leg.waypoints[0], leg.waypoints[-1]
+    f = metres / float(leg.length_m)
+    if from_exit:
+        return b.lat_deg + f * (b.lat_deg - a.lat_deg), b.lon_deg + f * (b.lon_deg - a.lon_deg)
+    return a.lat_deg - f * (b.lat_deg - a.lat_deg), a.lon_deg - f * (b.lon_deg - a.lon_deg)
 
 
 def _point(b: _Builder, p: RoutePoint, transit: float) -> None:
@@ -181,14 +212,26 @@ def _point(b: _Builder, p: RoutePoint, transit: float) -> None:
     elif p.role == "entry":
         b.gimbal(leg.gimbal_pitch_deg)
         b.set_speed(transit)
+        if _runs_in_and_out(b, leg):  # corner here, then straight on through the entry at the strip speed
+            lat, lon = _along_strip(leg, from_exit=False, metres=RUNIN_M)
+            b.nav(NAV_WAYPOINT, lat, lon, w.alt_rel_m, 0.0, 0.0, 0.0, _heading(w.heading_deg))
+            b.set_speed(leg.speed_m_s)
     b.nav(NAV_WAYPOINT, w.lat_deg, w.lon_deg, w.alt_rel_m, 0.0, 0.0, 0.0, _heading(w.heading_deg))
     if leg is None:
         return
     if p.role == "entry":
         b.set_speed(leg.speed_m_s)
         _start_capture(b, leg)
-    else:
-        _stop_capture(b, leg)
+        return
+    if _runs_in_and_out(b, leg):  # on along the strip, the trigger still on
+        lat, lon = _along_strip(leg, from_exit=True, metres=runout_m(leg))
+        b.nav(NAV_WAYPOINT, lat, lon, w.alt_rel_m, 0.0, 0.0, 0.0, _heading(w.heading_deg))
+    _stop_capture(b, leg)
+
+
+def _runs_in_and_out(b: _Builder, leg: Leg) -> bool:
+    """PX4 distance-triggered strips get a run-in before the entry and a run-out past the exit."""
+    return b.firmware == "px4" and not _interval_capture(b, leg) and leg.length_m > 0
 
 
 def mission_items(mission: Mission, sortie: int, firmware: str = "px4") -> list[MissionItem]:

@@ -31,7 +31,8 @@ def test_waypoint_headings_are_the_route_headings_wrapped(mav_mission):
         replace(leg, waypoints=tuple(replace(w, heading_deg=w.heading_deg - 360.0) for w in leg.waypoints))
         for leg in mav_mission.legs))  # the same headings written as negative angles
     navs = [it for it in mi.mission_items(west, 0) if it.command == mi.NAV_WAYPOINT]
-    route = sortie_route(mav_mission, 0)
+    route = [q for p in sortie_route(mav_mission, 0)  # + run-ins and run-outs, headed as their strip
+             for q in ([p, p] if p.role in ("entry", "exit") else [p])]
     assert len(navs) == len(route)
     for it, p in zip(navs, route, strict=True):
         if p.leg is not None:

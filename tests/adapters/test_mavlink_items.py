@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from ofs_mission.adapters.mavlink import items as mi
@@ -37,14 +38,29 @@ def test_distance_triggers_bracket_every_leg(mav_mission):
     stops = [k for k, it in enumerate(items) if it.command == mi.DO_SET_CAM_TRIGG_DIST and it.param1 == 0]
     assert len(starts) == len(stops) == len(legs)
     for leg, a, b in zip(legs, starts, stops, strict=True):
-        assert items[a].param1 == pytest.approx(leg.capture.distance_m, rel=1e-6)
+        # PX4 fires on the first position past the distance and restarts there: asked 0.2 m short of the spacing
+        assert items[a].param1 == pytest.approx(leg.capture.distance_m - 0.2, rel=1e-6)
         assert items[a].param3 == 1.0  # first photo at the strip entry (ArduPilot #13779)
         navs = [it for it in items[a:b] if it.command == mi.NAV_WAYPOINT]
-        assert len(navs) == 1  # exactly the exit waypoint is flown while triggering
+        assert len(navs) == 2  # the exit waypoint, then the run-out, are flown while triggering
         assert navs[0].x == round(leg.waypoints[-1].lat_deg * 1e7)
         assert navs[0].y == round(leg.waypoints[-1].lon_deg * 1e7)
+        exit_xy, run_xy, entry_xy = (np.array(mav_mission.frame.to_local(it.y / 1e7, it.x / 1e7))
+                                     for it in (navs[0], navs[1], items[a - 1] if items[a - 1].command == mi.NAV_WAYPOINT
+                                                else items[a - 2]))
+        # PX4's 2 m acceptance radius + 5 m (≤ half a spacing) past the exit, straight on along the strip
+        run = min(5.0, 0.5 * leg.capture.distance_m) + 2.0
+        assert np.linalg.norm(run_xy - exit_xy) == pytest.approx(run, abs=0.03)
+        along = (exit_xy - entry_xy) / np.linalg.norm(exit_xy - entry_xy)
+        assert (run_xy - exit_xy) @ along == pytest.approx(np.linalg.norm(run_xy - exit_xy), abs=0.03)
         entry = items[a - 2] if items[a - 1].command == mi.DO_CHANGE_SPEED else items[a - 1]
         assert entry.command == mi.NAV_WAYPOINT and entry.x == round(leg.waypoints[0].lat_deg * 1e7)
+        runin = next(it for it in reversed(items[:a - 1]) if it.command == mi.NAV_WAYPOINT)
+        run_in_xy, at_entry, at_exit = (np.array(mav_mission.frame.to_local(it.y / 1e7, it.x / 1e7))
+                                        for it in (runin, entry, navs[0]))
+        back = (at_entry - at_exit) / np.linalg.norm(at_entry - at_exit)  # 6 m before the entry, on the strip line
+        assert (run_in_xy - at_entry) @ back == pytest.approx(6.0, abs=0.03)
+        assert np.linalg.norm(run_in_xy - at_entry) == pytest.approx(6.0, abs=0.03)
         speed = next(it for it in reversed(items[:a]) if it.command == mi.DO_CHANGE_SPEED)
         assert (speed.param1, speed.param3) == (1.0, -1.0)
         assert speed.param2 == pytest.approx(leg.speed_m_s, rel=1e-6)
@@ -57,12 +73,12 @@ def test_interval_legs_use_the_distance_trigger_on_px4(dji_mission):
     trig = [it for it in items if it.command == mi.DO_SET_CAM_TRIGG_DIST]
     legs = dji_mission.sortie_legs(0)
     assert [it.param1 for it in trig] == pytest.approx(
-        [v for leg in legs for v in (leg.capture.interval_s * leg.speed_m_s, 0.0)], rel=1e-6)
+        [v for leg in legs for v in (leg.capture.interval_s * leg.speed_m_s - 0.2, 0.0)], rel=1e-6)
     assert [it.param3 for it in trig] == [1.0, 0.0] * len(legs)  # one shot at each entry
-    shots = [k for k, it in enumerate(items) if it.command == mi.DO_DIGICAM_CONTROL]
+    # no single shot at the exit (it came < T_min after the trigger's last): the trigger stops after the run-out
+    assert not any(it.command == mi.DO_DIGICAM_CONTROL for it in items)
     stops = [k for k, it in enumerate(items) if it.command == mi.DO_SET_CAM_TRIGG_DIST and it.param1 == 0.0]
-    assert shots == [k + 1 for k in stops] and all(items[k].x == 1 for k in shots)  # the exit photo, once
-    assert not any(it.command == mi.DO_DIGICAM_CONTROL for it in mi.mission_items(dji_mission, 0, "ardupilot"))
+    assert all(items[k - 1].command == items[k - 2].command == mi.NAV_WAYPOINT for k in stops)
 
 
 def test_interval_legs_use_image_capture(dji_mission):
@@ -81,15 +97,20 @@ def test_detours_are_plain_waypoints_without_capture(mav_mission):
     detours = [p for p in route if p.role in ("approach", "return")]
     assert detours, "the fixture's no-fly hole should force approach detours"
     items = mi.mission_items(mav_mission, s)
-    capturing = False
+    capturing, flown = False, 0
     for it in items:
         if it.command == mi.DO_SET_CAM_TRIGG_DIST:
-            capturing = it.param1 > 0
-        if it.command == mi.NAV_WAYPOINT and capturing:
-            assert any(it.x == round(p.waypoint.lat_deg * 1e7) and p.role == "exit" for p in route)
+            capturing, flown = it.param1 > 0, 0
+        if it.command == mi.NAV_WAYPOINT and capturing:  # the exit, then its run-out
+            flown += 1
+            assert flown == 2 or any(it.x == round(p.waypoint.lat_deg * 1e7) and p.role == "exit" for p in route)
     navs = [(it.x, it.y) for it in items if it.command == mi.NAV_WAYPOINT]
     expected = [(round(p.waypoint.lat_deg * 1e7), round(p.waypoint.lon_deg * 1e7)) for p in route]
-    assert navs == expected  # every route point once, in order
+    roles = [r for p in route for r in {"entry": ["run-in", "entry"], "exit": ["exit", "run-out"]}.get(p.role, [p.role])]
+    assert len(navs) == len(roles)  # on PX4 each strip gets a run-in before its entry and a run-out past its exit
+    assert [n for n, r in zip(navs, roles, strict=True) if r not in ("run-in", "run-out")] == expected  # in order
+    apm = [(it.x, it.y) for it in mi.mission_items(mav_mission, s, "ardupilot")[1:] if it.command == mi.NAV_WAYPOINT]
+    assert apm == expected
 
 
 def test_gimbal_command_per_firmware(dji_mission):

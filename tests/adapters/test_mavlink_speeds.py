@@ -31,10 +31,17 @@ def test_transit_to_entries_and_survey_speed_along_strips(fixture, firmware, req
     assert transit > max(leg.speed_m_s for leg in mission.legs) + 0.5  # else the test could not tell them apart
     for s in range(len(mission.sorties)):
         route = sortie_route(mission, s)
+        roles = [p.role for p in route]
+        if firmware == "px4":  # a run-in (at transit speed) before each entry, a run-out past each exit
+            route = [q for p in route for q in ([p, p] if p.role in ("entry", "exit") else [p])]
+            roles = [r for p in sortie_route(mission, s)
+                     for r in {"entry": ["entry", "run-in-to-entry"], "exit": ["exit", "exit"]}.get(p.role, [p.role])]
         speeds, rtl = _speeds_towards_waypoints(mi.mission_items(mission, s, firmware))
-        assert len(speeds) == len(route)
-        for point, speed in zip(route, speeds, strict=True):
-            if point.role == "exit":
+        assert len(speeds) == len(route) == len(roles)
+        for point, speed, role in zip(route, speeds, roles, strict=True):
+            if role == "run-in-to-entry":  # from the run-in on, the strip speed: the entry is crossed, not stopped at
+                assert speed == pytest.approx(point.leg.speed_m_s, rel=1e-6), f"leg {point.leg.index} run-in"
+            elif point.role == "exit":
                 assert speed == pytest.approx(point.leg.speed_m_s, rel=1e-6), f"leg {point.leg.index} along-strip"
             elif point.role == "entry":
                 assert speed == pytest.approx(transit, rel=1e-6), f"leg {point.leg.index}: transit to its entry"

@@ -22,11 +22,14 @@ def test_nadir_oracle_numbers(block_area, oracle_camera):
     assert d.footprint_m == pytest.approx((112.0, 84.0), abs=1e-6)
     assert d.strip_spacing_m == pytest.approx(33.6, abs=1e-6)
     assert d.photo_spacing_m == pytest.approx(16.8, abs=1e-6)
-    assert d.speed_m_s == pytest.approx(8.4, abs=1e-6) and d.speed_limit_reason == "capture_interval"
+    # the oracle's v ≤ s_photo / T_min = 8.4 m/s, flown 2 % under it so a slightly fast vehicle keeps T ≥ T_min
+    assert d.speed_m_s == pytest.approx(8.4 / 1.02, abs=1e-6) and d.speed_limit_reason == "capture_interval"
+    assert d.photo_spacing_m / d.speed_m_s == pytest.approx(2.04, abs=1e-6)  # speeds are rounded to µm/s
 
 
 def test_speed_is_the_smallest_of_three_limits(oracle_camera):
     assert choose_speed(oracle_camera, 16.8, None) == (pytest.approx(8.4), "capture_interval")
+    assert choose_speed(oracle_camera, 16.8, None, margin=0.02) == (pytest.approx(8.4 / 1.02), "capture_interval")
     assert choose_speed(oracle_camera, 16.8, 5.0) == (5.0, "user")
     assert choose_speed(oracle_camera, 40.0, 30.0) == (15.0, "max_speed")
 

@@ -79,7 +79,8 @@ def test_sortie_time_and_energy_match_an_integrated_speed_profile(block_geojson,
     area = load_area(block_geojson)
     m = plan_survey(area, cam, PlanSettings(directions=directions, grid_angle_deg=0.0))
     assert len(m.sorties) == 1 and all(not p for p in m.sorties[0].approach_paths)
-    a, transit = cam.max_accel_m_s2, min(m.settings.transit_speed_m_s or cam.max_speed_m_s, cam.max_speed_m_s)
+    # a MAVLink airframe is timed as PX4 flies it in SITL: 0.6 × MPC_ACC_HOR, yaw during the transits, PX4's landing
+    a, transit = 0.6 * cam.max_accel_m_s2, min(m.settings.transit_speed_m_s or cam.max_speed_m_s, cam.max_speed_m_s)
     p_hover = cam.hover_power_estimate_w
     horizontal = lambda v: p_hover * (1 + SPEED_POWER_FRACTION * (v / cam.max_speed_m_s) ** 2)  # noqa: E731
     climbing = lambda vz: p_hover * (1 + CLIMB_POWER_FRACTION * vz / cam.climb_rate_m_s)  # noqa: E731
@@ -90,10 +91,8 @@ def test_sortie_time_and_energy_match_an_integrated_speed_profile(block_geojson,
     for leg in m.sortie_legs(0):
         entry, exit_ = xy(leg.waypoints[0]), xy(leg.waypoints[-1])
         pieces = [rest_to_rest(float(np.linalg.norm(entry - pos)), transit, a, horizontal)]
-        if heading is not None:
+        if heading is not None:  # PX4 yaws while it flies the transit: no time in place
             delta = abs(leg.waypoints[0].heading_deg - heading) % 360.0
-            yaw_s = min(delta, 360.0 - delta) / cam.max_yaw_rate_deg_s
-            pieces.append((yaw_s, p_hover * yaw_s))
             turns += delta > 1.0
         if pitch is not None and pitch != leg.gimbal_pitch_deg:
             pieces.append((1.0, p_hover * 1.0))
@@ -102,7 +101,10 @@ def test_sortie_time_and_energy_match_an_integrated_speed_profile(block_geojson,
         time, energy = time + sum(t for t, _ in pieces), energy + sum(e for _, e in pieces)
         pos, heading, pitch = exit_, leg.waypoints[0].heading_deg, leg.gimbal_pitch_deg
     back = rest_to_rest(float(np.linalg.norm(xy(m.home) - pos)), transit, a, horizontal)
-    down = rest_to_rest_time_s(80.0, cam.descent_rate_m_s, a)
+    # PX4 land: descent rate to MPC_LAND_ALT1 (10 m), the mean of it and MPC_LAND_SPEED (0.7 m/s) down to ALT2 (5 m),
+    # then 0.7 m/s to the ground and 4 s until the land detector fires
+    down = (rest_to_rest_time_s(70.0, cam.descent_rate_m_s, a) + rest_to_rest_time_s(5.0, (cam.descent_rate_m_s + 0.7) / 2, a)
+            + rest_to_rest_time_s(5.0, 0.7, a) + 4.0)
     time, energy = time + back[0] + down, energy + back[1] + p_hover * down
     assert turns >= sum(leg.direction == "nadir" for leg in m.legs) - 1  # nadir legs turn round (obliques don't)
     assert settles == len(directions) - 1
@@ -111,13 +113,13 @@ def test_sortie_time_and_energy_match_an_integrated_speed_profile(block_geojson,
 
 
 def test_a_strip_longer_than_a_battery_is_split_without_losing_photos(block_geojson):
-    cam = replace(load_camera("generic"), flight_time_s=150.0)
+    cam = replace(load_camera("generic"), flight_time_s=200.0)  # 180 s usable: climb + PX4 landing take 83 s
     settings = PlanSettings(directions=("nadir",), grid_angle_deg=0.0, reserve=0.1, capture_mode="distance")
     m = plan_survey(load_area(block_geojson), cam, settings)
     roomy = plan_survey(load_area(block_geojson), replace(cam, flight_time_s=3600.0), settings)
     assert len(m.sorties) > len(roomy.sorties) and len(m.legs) > len(roomy.legs)
     assert m.summary.image_count == roomy.summary.image_count
-    assert all(s.flight_time_s <= 135.0 + 1e-6 for s in m.sorties)
+    assert all(s.flight_time_s <= 180.0 + 1e-6 for s in m.sorties)
 
 
 def test_segment_energy_matches_a_numerical_integral():

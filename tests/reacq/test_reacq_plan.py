@@ -74,9 +74,9 @@ def test_reacquisition_mission_exports_unchanged(planned):
     assert plan["fileType"] == "Plan"
     commands = [item.get("command") for item in plan["mission"]["items"]]
     legs = mission.sortie_legs(0)
-    # PX4's camera_trigger ignores IMAGE_START_CAPTURE: a distance trigger start/stop per strip, and the exit photo
-    assert commands.count(206) == 2 * len(legs) and commands.count(203) == len(legs) and 2000 not in commands
-    assert commands.count(16) >= 2 * len(legs)  # every strip's entry and exit waypoint
+    # PX4's camera_trigger ignores IMAGE_START_CAPTURE: a distance trigger start/stop per strip, kept on to a run-out
+    assert commands.count(206) == 2 * len(legs) and commands.count(203) == 0 and 2000 not in commands
+    assert commands.count(16) >= 3 * len(legs)  # every strip's entry, exit and run-out waypoint
 
 
 @pytest.fixture
