@@ -5,8 +5,9 @@ anchors of an earlier numba rasteriser: 0.27 / 0.46 / 0.90 s at 160×120 / 320×
 what training starts from: Gaussians on a gently undulating 120×90 m surface seen from 60 m with an oblique
 camera, isotropic with the mean 3-NN distance as scale, opacity 0.1 (the densest state: later in training
 opacities grow and the per-pixel walk stops earlier). ``overlaps`` are Gaussian–tile pairs, ``covered px``
-pixels with alpha > 0; ``CPU s`` is process CPU time (both threads), which is steadier than wall time on a
-shared machine. Stage columns are wall seconds of the numba kernels inside the iteration.
+pixels with alpha > 0, ``blends`` the (pixel, Gaussian) pairs composited (the rasteriser's work: covered
+pixels × Gaussians per pixel); ``CPU s`` is process CPU time (both threads), which is steadier than wall time
+on a shared machine, and the header prints the load average the run saw.
 
     .venv/bin/python benchmarks/bench_raster.py [--gaussians 100000] [--sizes 160x120,320x240,640x480] [--reps 5]
 """
@@ -64,10 +65,16 @@ def main() -> None:
 
     model = scene(args.gaussians, color=args.color)
     opt = torch.optim.Adam(model.parameters(), lr=1e-4, eps=1e-15, fused=True)
+    import os
+
+    from numba import get_num_threads
+
     print(f"{args.gaussians:,} Gaussians, SH degree 3 ({args.color}), forward + backward + Adam, median of {args.reps} "
-          f"after one warm-up; torch {torch.get_num_threads()} threads")
-    print("| size | s / iteration (wall) | CPU s | overlaps | covered px | overlaps / covered px |")
-    print("|---|---|---|---|---|---|")
+          f"after one warm-up; torch {torch.get_num_threads()} / numba {get_num_threads()} threads; "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
+    print("| size | s / iteration (wall) | CPU s | overlaps | covered px | blends | blends / covered px "
+          "| CPU µs / 1 k blends |")
+    print("|---|---|---|---|---|---|---|---|")
     for size in args.sizes.split(","):
         w, h = (int(v) for v in size.split("x"))
         cam = camera(w, h)
@@ -79,8 +86,11 @@ def main() -> None:
             res = iteration(model, opt, cam, target)
             walls.append(time.perf_counter() - t0)
             cpus.append(time.process_time() - c0)
-        print(f"| {w}×{h} | {statistics.median(walls):.3f} | {statistics.median(cpus):.3f} | {res.overlaps:,} | "
-              f"{res.covered_px:,} | {res.overlaps / max(res.covered_px, 1):.1f} |")
+        blends = res.stats.get("blends", 0)
+        cpu = statistics.median(cpus)
+        print(f"| {w}×{h} | {statistics.median(walls):.3f} | {cpu:.3f} | {res.overlaps:,} | {res.covered_px:,} | "
+              f"{blends:,} | {blends / max(res.covered_px, 1):.1f} | {1e9 * cpu / max(blends, 1):.0f} |")
+    print(f"load average {os.getloadavg()[0]:.1f} at the end")
     print(f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
 
 

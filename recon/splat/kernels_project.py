@@ -19,6 +19,7 @@ from numba import njit, prange  # noqa: E402
 
 EPS2D = 0.3
 NEAR_M = 0.01
+CHUNKS = 64  # parallel work items of the per-Gaussian loops
 
 
 @njit(cache=True, inline="always")
@@ -80,42 +81,45 @@ def project_forward(means: np.ndarray, log_scales: np.ndarray, quats: np.ndarray
                     conic: np.ndarray, cov2d: np.ndarray, depth: np.ndarray, valid: np.ndarray) -> None:
     """Per Gaussian: screen mean, conic (a, b, c), screen covariance (xx, xy, yy), depth, valid (z > near)."""
     n = means.shape[0]
-    for i in prange(n):
+    for chunk in prange(CHUNKS):  # scratch arrays once per chunk, not once per Gaussian
+        s = np.empty(3)
         t = np.empty(3)
         rm = np.empty((3, 3))
         m = np.empty((3, 3))
         sigma = np.empty((3, 3))
         jac = np.empty((2, 3))
         tm = np.empty((2, 3))
-        _frame(means, i, rot, trans, t)
-        depth[i] = t[2]
-        if t[2] <= NEAR_M:
-            valid[i] = False
-            continue
-        s = np.exp(log_scales[i])
-        _rotation(quats, i, rm)
-        _cov_world(rm, s, m, sigma)
-        _jacobian(t, intr, lim, jac)
-        for a in range(2):  # T = J W
-            for b in range(3):
-                tm[a, b] = jac[a, 0] * rot[0, b] + jac[a, 1] * rot[1, b] + jac[a, 2] * rot[2, b]
-        cxx = cxy = cyy = 0.0
-        for a in range(3):
-            for b in range(3):
-                cxx += tm[0, a] * sigma[a, b] * tm[0, b]
-                cxy += tm[0, a] * sigma[a, b] * tm[1, b]
-                cyy += tm[1, a] * sigma[a, b] * tm[1, b]
-        cxx += EPS2D
-        cyy += EPS2D
-        det = cxx * cyy - cxy * cxy
-        if det <= 1e-12:
-            valid[i] = False
-            continue
-        valid[i] = True
-        cov2d[i, 0], cov2d[i, 1], cov2d[i, 2] = cxx, cxy, cyy
-        conic[i, 0], conic[i, 1], conic[i, 2] = cyy / det, -cxy / det, cxx / det
-        mean2d[i, 0] = intr[0] * t[0] / t[2] + intr[2]
-        mean2d[i, 1] = intr[1] * t[1] / t[2] + intr[3]
+        for i in range(chunk * n // CHUNKS, (chunk + 1) * n // CHUNKS):
+            _frame(means, i, rot, trans, t)
+            depth[i] = t[2]
+            if t[2] <= NEAR_M:
+                valid[i] = False
+                continue
+            for k in range(3):
+                s[k] = math.exp(log_scales[i, k])
+            _rotation(quats, i, rm)
+            _cov_world(rm, s, m, sigma)
+            _jacobian(t, intr, lim, jac)
+            for a in range(2):  # T = J W
+                for b in range(3):
+                    tm[a, b] = jac[a, 0] * rot[0, b] + jac[a, 1] * rot[1, b] + jac[a, 2] * rot[2, b]
+            cxx = cxy = cyy = 0.0
+            for a in range(3):
+                for b in range(3):
+                    cxx += tm[0, a] * sigma[a, b] * tm[0, b]
+                    cxy += tm[0, a] * sigma[a, b] * tm[1, b]
+                    cyy += tm[1, a] * sigma[a, b] * tm[1, b]
+            cxx += EPS2D
+            cyy += EPS2D
+            det = cxx * cyy - cxy * cxy
+            if det <= 1e-12:
+                valid[i] = False
+                continue
+            valid[i] = True
+            cov2d[i, 0], cov2d[i, 1], cov2d[i, 2] = cxx, cxy, cyy
+            conic[i, 0], conic[i, 1], conic[i, 2] = cyy / det, -cxy / det, cxx / det
+            mean2d[i, 0] = intr[0] * t[0] / t[2] + intr[2]
+            mean2d[i, 1] = intr[1] * t[1] / t[2] + intr[3]
 
 
 @njit(cache=True, parallel=True)
@@ -126,105 +130,109 @@ def project_backward(means: np.ndarray, log_scales: np.ndarray, quats: np.ndarra
     """Chain rule of ``project_forward``: screen-mean and conic gradients → mean, log-scale, quaternion ones."""
     n = means.shape[0]
     fx, fy = intr[0], intr[1]
-    for i in prange(n):
-        for k in range(3):
-            g_means[i, k] = 0.0
-            g_log_scales[i, k] = 0.0
-        for k in range(4):
-            g_quats[i, k] = 0.0
-        if not valid[i]:
-            continue
+    for chunk in prange(CHUNKS):  # scratch arrays once per chunk, not once per Gaussian
+        s = np.empty(3)
         t = np.empty(3)
         rm = np.empty((3, 3))
         m = np.empty((3, 3))
         sigma = np.empty((3, 3))
         jac = np.empty((2, 3))
         tm = np.empty((2, 3))
-        _frame(means, i, rot, trans, t)
-        s = np.exp(log_scales[i])
-        qn = _rotation(quats, i, rm)
-        _cov_world(rm, s, m, sigma)
-        txc, tyc, clx, cly = _jacobian(t, intr, lim, jac)
-        for a in range(2):
-            for b in range(3):
-                tm[a, b] = jac[a, 0] * rot[0, b] + jac[a, 1] * rot[1, b] + jac[a, 2] * rot[2, b]
-        # conic = inv(cov2d): G_cov2d = -C G C with G = [[ga, gb/2], [gb/2, gc]]
-        a_, b_, c_ = conic[i, 0], conic[i, 1], conic[i, 2]
-        ga, gb, gc = g_conic[i, 0], 0.5 * g_conic[i, 1], g_conic[i, 2]
-        ca0 = a_ * ga + b_ * gb
-        ca1 = a_ * gb + b_ * gc
-        cb0 = b_ * ga + c_ * gb
-        cb1 = b_ * gb + c_ * gc
         g2 = np.empty((2, 2))
-        g2[0, 0] = -(ca0 * a_ + ca1 * b_)
-        g2[0, 1] = -(ca0 * b_ + ca1 * c_)
-        g2[1, 0] = g2[0, 1]
-        g2[1, 1] = -(cb0 * b_ + cb1 * c_)
-        # cov2d = T Σ Tᵀ: G_Σ = Tᵀ G2 T, G_T = 2 G2 T Σ
-        g_sigma = np.zeros((3, 3))
-        for p in range(3):
-            for q in range(3):
-                acc = 0.0
-                for u in range(2):
-                    for v in range(2):
-                        acc += tm[u, p] * g2[u, v] * tm[v, q]
-                g_sigma[p, q] = acc
-        g_t = np.zeros((2, 3))
-        for u in range(2):
-            for q in range(3):
-                acc = 0.0
-                for v in range(2):
-                    for p in range(3):
-                        acc += g2[u, v] * tm[v, p] * sigma[p, q]
-                g_t[u, q] = 2.0 * acc
-        # T = J W: G_J = G_T Wᵀ
-        g_j = np.zeros((2, 3))
-        for u in range(2):
-            for k in range(3):
-                g_j[u, k] = g_t[u, 0] * rot[k, 0] + g_t[u, 1] * rot[k, 1] + g_t[u, 2] * rot[k, 2]
-        tz = t[2]
-        tz2 = tz * tz
-        tz3 = tz2 * tz
-        g_tc = np.zeros(3)
-        g_tc[2] += -fx / tz2 * g_j[0, 0] - fy / tz2 * g_j[1, 1] + 2 * fx * txc / tz3 * g_j[0, 2] \
-            + 2 * fy * tyc / tz3 * g_j[1, 2]
-        g_txc = -fx / tz2 * g_j[0, 2]
-        g_tyc = -fy / tz2 * g_j[1, 2]
-        if clx:
-            g_tc[2] += g_txc * txc / tz
-        else:
-            g_tc[0] += g_txc
-        if cly:
-            g_tc[2] += g_tyc * tyc / tz
-        else:
-            g_tc[1] += g_tyc
-        # screen mean
-        gu, gv = g_mean2d[i, 0], g_mean2d[i, 1]
-        g_tc[0] += gu * fx / tz
-        g_tc[1] += gv * fy / tz
-        g_tc[2] += -gu * fx * t[0] / tz2 - gv * fy * t[1] / tz2
-        for k in range(3):
-            g_means[i, k] = rot[0, k] * g_tc[0] + rot[1, k] * g_tc[1] + rot[2, k] * g_tc[2]
-        # Σ = M Mᵀ, M = R S
+        g_sigma = np.empty((3, 3))
+        g_t = np.empty((2, 3))
+        g_j = np.empty((2, 3))
+        g_tc = np.empty(3)
         g_r = np.empty((3, 3))
-        for p in range(3):
-            for q in range(3):
-                gm = 2.0 * (g_sigma[p, 0] * m[0, q] + g_sigma[p, 1] * m[1, q] + g_sigma[p, 2] * m[2, q])
-                g_r[p, q] = gm * s[q]
-                g_log_scales[i, q] += gm * rm[p, q] * s[q]
-        w, x, y, z = quats[i, 0] / qn, quats[i, 1] / qn, quats[i, 2] / qn, quats[i, 3] / qn
-        dw = 2 * (-z * g_r[0, 1] + y * g_r[0, 2] + z * g_r[1, 0] - x * g_r[1, 2] - y * g_r[2, 0] + x * g_r[2, 1])
-        dx = 2 * (y * g_r[0, 1] + z * g_r[0, 2] + y * g_r[1, 0] - 2 * x * g_r[1, 1] - w * g_r[1, 2]
-                  + z * g_r[2, 0] + w * g_r[2, 1] - 2 * x * g_r[2, 2])
-        dy = 2 * (-2 * y * g_r[0, 0] + x * g_r[0, 1] + w * g_r[0, 2] + x * g_r[1, 0] + z * g_r[1, 2]
-                  - w * g_r[2, 0] + z * g_r[2, 1] - 2 * y * g_r[2, 2])
-        dz = 2 * (-2 * z * g_r[0, 0] - w * g_r[0, 1] + x * g_r[0, 2] + w * g_r[1, 0] - 2 * z * g_r[1, 1]
-                  + y * g_r[1, 2] + x * g_r[2, 0] + y * g_r[2, 1])
-        dot = w * dw + x * dx + y * dy + z * dz
-        g_quats[i, 0] = (dw - w * dot) / qn
-        g_quats[i, 1] = (dx - x * dot) / qn
-        g_quats[i, 2] = (dy - y * dot) / qn
-        g_quats[i, 3] = (dz - z * dot) / qn
+        for i in range(chunk * n // CHUNKS, (chunk + 1) * n // CHUNKS):
+            for k in range(3):
+                g_means[i, k] = 0.0
+                g_log_scales[i, k] = 0.0
+            for k in range(4):
+                g_quats[i, k] = 0.0
+            if not valid[i]:
+                continue
+            _frame(means, i, rot, trans, t)
+            for k in range(3):
+                s[k] = math.exp(log_scales[i, k])
+            qn = _rotation(quats, i, rm)
+            _cov_world(rm, s, m, sigma)
+            txc, tyc, clx, cly = _jacobian(t, intr, lim, jac)
+            for a in range(2):
+                for b in range(3):
+                    tm[a, b] = jac[a, 0] * rot[0, b] + jac[a, 1] * rot[1, b] + jac[a, 2] * rot[2, b]
+            # conic = inv(cov2d): G_cov2d = -C G C with G = [[ga, gb/2], [gb/2, gc]]
+            a_, b_, c_ = conic[i, 0], conic[i, 1], conic[i, 2]
+            ga, gb, gc = g_conic[i, 0], 0.5 * g_conic[i, 1], g_conic[i, 2]
+            ca0 = a_ * ga + b_ * gb
+            ca1 = a_ * gb + b_ * gc
+            cb0 = b_ * ga + c_ * gb
+            cb1 = b_ * gb + c_ * gc
+            g2[0, 0] = -(ca0 * a_ + ca1 * b_)
+            g2[0, 1] = -(ca0 * b_ + ca1 * c_)
+            g2[1, 0] = g2[0, 1]
+            g2[1, 1] = -(cb0 * b_ + cb1 * c_)
+            # cov2d = T Σ Tᵀ: G_Σ = Tᵀ G2 T, G_T = 2 G2 T Σ
+            for p in range(3):
+                for q in range(3):
+                    acc = 0.0
+                    for u in range(2):
+                        for v in range(2):
+                            acc += tm[u, p] * g2[u, v] * tm[v, q]
+                    g_sigma[p, q] = acc
+            for u in range(2):
+                for q in range(3):
+                    acc = 0.0
+                    for v in range(2):
+                        for p in range(3):
+                            acc += g2[u, v] * tm[v, p] * sigma[p, q]
+                    g_t[u, q] = 2.0 * acc
+            # T = J W: G_J = G_T Wᵀ
+            for u in range(2):
+                for k in range(3):
+                    g_j[u, k] = g_t[u, 0] * rot[k, 0] + g_t[u, 1] * rot[k, 1] + g_t[u, 2] * rot[k, 2]
+            tz = t[2]
+            tz2 = tz * tz
+            tz3 = tz2 * tz
+            g_tc[:] = 0.0
+            g_tc[2] += -fx / tz2 * g_j[0, 0] - fy / tz2 * g_j[1, 1] + 2 * fx * txc / tz3 * g_j[0, 2] \
+                + 2 * fy * tyc / tz3 * g_j[1, 2]
+            g_txc = -fx / tz2 * g_j[0, 2]
+            g_tyc = -fy / tz2 * g_j[1, 2]
+            if clx:
+                g_tc[2] += g_txc * txc / tz
+            else:
+                g_tc[0] += g_txc
+            if cly:
+                g_tc[2] += g_tyc * tyc / tz
+            else:
+                g_tc[1] += g_tyc
+            # screen mean
+            gu, gv = g_mean2d[i, 0], g_mean2d[i, 1]
+            g_tc[0] += gu * fx / tz
+            g_tc[1] += gv * fy / tz
+            g_tc[2] += -gu * fx * t[0] / tz2 - gv * fy * t[1] / tz2
+            for k in range(3):
+                g_means[i, k] = rot[0, k] * g_tc[0] + rot[1, k] * g_tc[1] + rot[2, k] * g_tc[2]
+            # Σ = M Mᵀ, M = R S
+            for p in range(3):
+                for q in range(3):
+                    gm = 2.0 * (g_sigma[p, 0] * m[0, q] + g_sigma[p, 1] * m[1, q] + g_sigma[p, 2] * m[2, q])
+                    g_r[p, q] = gm * s[q]
+                    g_log_scales[i, q] += gm * rm[p, q] * s[q]
+            w, x, y, z = quats[i, 0] / qn, quats[i, 1] / qn, quats[i, 2] / qn, quats[i, 3] / qn
+            dw = 2 * (-z * g_r[0, 1] + y * g_r[0, 2] + z * g_r[1, 0] - x * g_r[1, 2] - y * g_r[2, 0] + x * g_r[2, 1])
+            dx = 2 * (y * g_r[0, 1] + z * g_r[0, 2] + y * g_r[1, 0] - 2 * x * g_r[1, 1] - w * g_r[1, 2]
+                      + z * g_r[2, 0] + w * g_r[2, 1] - 2 * x * g_r[2, 2])
+            dy = 2 * (-2 * y * g_r[0, 0] + x * g_r[0, 1] + w * g_r[0, 2] + x * g_r[1, 0] + z * g_r[1, 2]
+                      - w * g_r[2, 0] + z * g_r[2, 1] - 2 * y * g_r[2, 2])
+            dz = 2 * (-2 * z * g_r[0, 0] - w * g_r[0, 1] + x * g_r[0, 2] + w * g_r[1, 0] - 2 * z * g_r[1, 1]
+                      + y * g_r[1, 2] + x * g_r[2, 0] + y * g_r[2, 1])
+            dot = w * dw + x * dx + y * dy + z * dz
+            g_quats[i, 0] = (dw - w * dot) / qn
+            g_quats[i, 1] = (dx - x * dot) / qn
+            g_quats[i, 2] = (dy - y * dot) / qn
+            g_quats[i, 3] = (dz - z * dot) / qn
 
 
 def frustum_limits(intr: np.ndarray, width: int, height: int) -> np.ndarray:

@@ -20,6 +20,7 @@ from ofs_mission.recon.splat.sh import C0, C1, C2, C3  # noqa: E402
 
 B20, B21, B22, B23, B24 = C2
 B30, B31, B32, B33, B34, B35, B36 = C3
+CHUNKS = 64  # parallel work items of colour_forward
 
 
 @njit(cache=True, inline="always")
@@ -106,3 +107,94 @@ def sh_backward(coeffs: np.ndarray, means: np.ndarray, centre: np.ndarray, degre
         g_means[i, 0] = (gx - x * dot) / n
         g_means[i, 1] = (gy - y * dot) / n
         g_means[i, 2] = (gz - z * dot) / n
+
+
+@njit(cache=True, inline="always")
+def _higher(rest: np.ndarray, codes: np.ndarray, decoder: np.ndarray, compact: bool, i: int, k: int,
+            out: np.ndarray) -> None:
+    """Gaussian i's higher-order coefficients 1 … k − 1 into out (15, 3): stored, or its code decoded."""
+    for j in range(k - 1):
+        for ch in range(3):
+            if compact:
+                s = 0.0
+                for d in range(codes.shape[1]):
+                    s += decoder[j * 3 + ch, d] * codes[i, d]
+                out[j, ch] = s
+            else:
+                out[j, ch] = rest[i, j, ch]
+
+
+@njit(cache=True, parallel=True)
+def colour_forward(dc: np.ndarray, rest: np.ndarray, codes: np.ndarray, decoder: np.ndarray, compact: bool,
+                   means: np.ndarray, centre: np.ndarray, degree: int, rgb: np.ndarray) -> None:
+    """rgb (N, 3) from the DC (N, 3) and either ``rest`` (N, 15, 3) or ``codes`` (N, D) through ``decoder`` (45, D)."""
+    k = (degree + 1) ** 2
+    n = means.shape[0]
+    for chunk in prange(CHUNKS):  # scratch arrays once per chunk, not once per Gaussian
+        b = np.empty(16)
+        hi = np.empty((15, 3))
+        for i in range(chunk * n // CHUNKS, (chunk + 1) * n // CHUNKS):
+            x, y, z, _ = _unit(means, i, centre)
+            _bases(x, y, z, degree, b)
+            _higher(rest, codes, decoder, compact, i, k, hi)
+            for ch in range(3):
+                s = 0.5 + b[0] * dc[i, ch]
+                for j in range(1, k):
+                    s += b[j] * hi[j - 1, ch]
+                rgb[i, ch] = max(s, 0.0)
+
+
+@njit(cache=True, parallel=True)
+def colour_backward(dc: np.ndarray, rest: np.ndarray, codes: np.ndarray, decoder: np.ndarray, compact: bool,
+                    means: np.ndarray, centre: np.ndarray, degree: int, rgb: np.ndarray, g_rgb: np.ndarray,
+                    g_dc: np.ndarray, g_rest: np.ndarray, g_codes: np.ndarray, g_decoder: np.ndarray,
+                    g_means: np.ndarray, workers: int) -> None:
+    """Gradients of ⟨g_rgb, rgb⟩ for the DC, the rest or the codes and the decoder, and the means (direction)."""
+    n = means.shape[0]
+    k = (degree + 1) ** 2
+    dec = np.zeros((workers, decoder.shape[0], decoder.shape[1]))
+    chunk = (n + workers - 1) // workers
+    for wk in prange(workers):
+        b, dx, dy, dz = np.empty(16), np.empty(16), np.empty(16), np.empty(16)
+        hi = np.empty((15, 3))
+        g_hi = np.zeros((15, 3))
+        for i in range(wk * chunk, min(n, (wk + 1) * chunk)):
+            x, y, z, nrm = _unit(means, i, centre)
+            _bases(x, y, z, degree, b)
+            _dbases(x, y, z, degree, dx, dy, dz)
+            _higher(rest, codes, decoder, compact, i, k, hi)
+            gx = gy = gz = 0.0
+            for ch in range(3):
+                g = g_rgb[i, ch] if rgb[i, ch] > 0.0 else 0.0
+                g_dc[i, ch] = b[0] * g
+                for j in range(1, k):
+                    g_hi[j - 1, ch] = b[j] * g
+                    c = hi[j - 1, ch]
+                    gx += dx[j] * c * g
+                    gy += dy[j] * c * g
+                    gz += dz[j] * c * g
+            dot = x * gx + y * gy + z * gz
+            g_means[i, 0] = (gx - x * dot) / nrm
+            g_means[i, 1] = (gy - y * dot) / nrm
+            g_means[i, 2] = (gz - z * dot) / nrm
+            if compact:
+                for d in range(codes.shape[1]):
+                    s = 0.0
+                    for j in range(k - 1):
+                        for ch in range(3):
+                            s += decoder[j * 3 + ch, d] * g_hi[j, ch]
+                    g_codes[i, d] = s
+                for j in range(k - 1):
+                    for ch in range(3):
+                        for d in range(codes.shape[1]):
+                            dec[wk, j * 3 + ch, d] += g_hi[j, ch] * codes[i, d]
+            else:
+                for j in range(15):
+                    for ch in range(3):
+                        g_rest[i, j, ch] = g_hi[j, ch] if j < k - 1 else 0.0
+    for r in range(decoder.shape[0]):
+        for d in range(decoder.shape[1]):
+            s = 0.0
+            for wk in range(workers):
+                s += dec[wk, r, d]
+            g_decoder[r, d] = s

@@ -40,9 +40,36 @@ def ssim(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return (num / den).mean()
 
 
-def photometric_loss(render: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """(1 − λ) L1 + λ (1 − SSIM)."""
+def photometric_loss_torch(render: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """(1 − λ) L1 + λ (1 − SSIM) in torch ops (autograd; any device)."""
     return (1 - SSIM_WEIGHT) * (render - target).abs().mean() + SSIM_WEIGHT * (1 - ssim(render, target))
+
+
+class _FusedLoss(torch.autograd.Function):
+    """The loss and its gradient in one numba pass (``kernels_loss``); backward only scales the saved gradient."""
+
+    @staticmethod
+    def forward(ctx, render: torch.Tensor, target: torch.Tensor) -> torch.Tensor:  # type: ignore[override]
+        from ofs_mission.recon.splat.kernels_loss import loss_and_grad
+
+        r, t = render.detach().contiguous().numpy(), target.detach().contiguous().numpy()
+        grad = np.empty_like(r) if ctx.needs_input_grad[0] else None
+        value = loss_and_grad(r, t, SSIM_WEIGHT, grad)
+        ctx.grad = grad
+        return torch.tensor(value, dtype=render.dtype)
+
+    @staticmethod
+    def backward(ctx, g: torch.Tensor) -> tuple:  # type: ignore[override]
+        grad, ctx.grad = ctx.grad, None
+        return torch.from_numpy(grad) * g, None
+
+
+def photometric_loss(render: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """(1 − λ) L1 + λ (1 − SSIM): fused numba kernel on CPU images, torch ops elsewhere or when the target trains."""
+    if render.device.type == "cpu" and render.dim() == 3 and render.shape[-1] == 3 and not target.requires_grad \
+            and render.dtype in (torch.float32, torch.float64):
+        return _FusedLoss.apply(render, target.to(render.dtype))
+    return photometric_loss_torch(render, target)
 
 
 def psnr(mse: float) -> float:

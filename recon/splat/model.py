@@ -11,7 +11,7 @@ import math
 import numpy as np
 import torch
 
-from ofs_mission.recon.splat.sh import rgb_to_dc, sh_to_rgb, sh_to_rgb_cpu
+from ofs_mission.recon.splat.sh import colour_cpu, rgb_to_dc, sh_to_rgb
 
 CODE_DIM = 8
 REST = 15  # higher-order SH3 coefficients per channel
@@ -72,8 +72,10 @@ class GaussianModel(torch.nn.Module):
     def colors(self, centre: np.ndarray, degree: int) -> torch.Tensor:
         """RGB (N, 3) seen from camera centre ``centre`` with SH bands up to ``degree``."""
         c = torch.as_tensor(centre, dtype=self.means.dtype, device=self.means.device)
-        if self.means.device.type == "cpu":
-            return sh_to_rgb_cpu(degree, self.sh_coeffs(), self.means, c)
+        if self.means.device.type == "cpu":  # numba, straight from sh_rest or the codes (no (N, 16, 3) copy)
+            if self.color == "sh3":
+                return colour_cpu(degree, self.sh_dc, self.means, c, rest=self.sh_rest)
+            return colour_cpu(degree, self.sh_dc, self.means, c, codes=self.codes, decoder=self.decoder)
         return sh_to_rgb(degree, self.sh_coeffs(), self.means, c)
 
     def opacities(self) -> torch.Tensor:

@@ -65,6 +65,47 @@ def sh_to_rgb_cpu(degree: int, coeffs: torch.Tensor, means: torch.Tensor, centre
     return _ShColour.apply(coeffs.contiguous(), means.contiguous(), centre, degree)
 
 
+class _Colour(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, dc: torch.Tensor, rest: torch.Tensor | None, codes: torch.Tensor | None,
+                decoder: torch.Tensor | None, means: torch.Tensor, centre: torch.Tensor, degree: int) -> torch.Tensor:
+        from ofs_mission.recon.splat import kernels_sh
+
+        compact = rest is None
+        arrays = [np.ascontiguousarray(t.detach().numpy()) if t is not None else np.zeros((1,) * nd, np.float32)
+                  for t, nd in ((dc, 2), (rest, 3), (codes, 2), (decoder, 2), (means, 2))]
+        o = centre.detach().double().numpy()
+        rgb = np.empty((means.shape[0], 3), arrays[0].dtype)
+        kernels_sh.colour_forward(*arrays[:4], compact, arrays[4], o, degree, rgb)
+        ctx.saved = (arrays, compact, o, degree, rgb)
+        ctx.dtypes = [t.dtype if t is not None else None for t in (dc, rest, codes, decoder, means)]
+        return torch.from_numpy(rgb)
+
+    @staticmethod
+    def backward(ctx, g_rgb: torch.Tensor) -> tuple:
+        from numba import get_num_threads
+
+        from ofs_mission.recon.splat import kernels_sh
+
+        arrays, compact, o, degree, rgb = ctx.saved
+        ctx.saved = None  # one backward per forward: free the arrays now
+        grads = [np.empty_like(a) for a in arrays]
+        kernels_sh.colour_backward(*arrays[:4], compact, arrays[4], o, degree, rgb,
+                                   np.ascontiguousarray(g_rgb.numpy(), dtype=rgb.dtype), *grads, get_num_threads())
+        out = [torch.from_numpy(g).to(d) if d is not None else None for g, d in zip(grads, ctx.dtypes, strict=True)]
+        return (*out[:4], out[4], None, None)
+
+
+def colour_cpu(degree: int, dc: torch.Tensor, means: torch.Tensor, centre: torch.Tensor,
+               rest: torch.Tensor | None = None, codes: torch.Tensor | None = None,
+               decoder: torch.Tensor | None = None) -> torch.Tensor:
+    """``sh_to_rgb`` of [dc, rest] (or of [dc, codes @ decoderᵀ], compact) in one numba pass each way, without
+    materialising the (N, 16, 3) coefficients or their gradient (CPU tensors)."""
+    if (rest is None) == (codes is None or decoder is None):
+        raise ValueError("colour_cpu needs rest, or codes and decoder")
+    return _Colour.apply(dc, rest, codes, decoder, means, centre, degree)
+
+
 def rgb_to_dc(rgb: torch.Tensor) -> torch.Tensor:
     """DC coefficient that renders ``rgb`` from every direction."""
     return (rgb - 0.5) / C0
