@@ -8,4 +8,9 @@ batching / samples / dataset   region descriptors, padded view tensors, one scen
 model / loss / training   the Quality Predictor (torch), its loss, seeded training and checkpoints
 metrics / baselines / evaluation   tie-aware Recall@20, Spearman, baseline scores, ablation
 outputs                   ``ofs.targets/1`` for the reacquisition planner, error-coloured PLY, map PNG
+run_inputs / scene_build  a pipeline run's geometry, images and error maps → one scene's samples, per stage
+dataset_build / dataset_dir   Base + Sparse samples of run directories, the ``ofs.quality-dataset/1`` folder
+fit / model_io / eval_run   ``ofs quality train``, model files and batched inference, ``ofs quality eval``
+predict                   ``predict_quality``: geometry + captures → regions, targets.json, PLY, map
+kernels / culling         numba summed-area tables and z-buffer, frustum culling by grid cell
 """

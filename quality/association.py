@@ -66,15 +66,20 @@ DepthSource = Callable[[View], np.ndarray] | Sequence[np.ndarray]
 def associate(regions: RegionSet, views: Sequence[View], depth: DepthSource,
               options: AssociationOptions | None = None) -> Association:
     """Observations of every region in every view; ``depth`` is a depth map per view or a function of the view."""
+    from ofs_mission.quality.culling import CellIndex
+
     options = options or AssociationOptions()
     centres, normals, radii = regions.centres(), regions.normals(), regions.radii()
+    cells = CellIndex.build(centres)  # each view tests only the regions its frustum can hold
     parts = []
     for j, view in enumerate(views):
         dmap = depth(view) if callable(depth) else depth[j]
         if dmap.shape != (view.height_px, view.width_px):
             raise QualityError(f"depth map of {view.name} is {dmap.shape}, the view is "
                                f"{(view.height_px, view.width_px)}")
-        parts.append(_observations(j, view, dmap, centres, normals, radii, options))
+        near = np.sort(cells.visible(view))
+        part = _observations(j, view, dmap, centres[near], normals[near], radii[near], options)
+        parts.append((near[part[0]], *part[1:]))
     cat = [np.concatenate([p[k] for p in parts]) if parts else np.zeros(0) for k in range(6)]
     order = np.lexsort((cat[1], cat[0]))
     return Association(region=cat[0][order].astype(int), view=cat[1][order].astype(int),

@@ -37,7 +37,11 @@ def region_descriptors(regions: RegionSet, assoc: Association, geometry: np.ndar
     spread_r = np.zeros(n)
     if len(assoc):
         gsd_min = np.full(n, np.inf)
-        np.minimum.at(gsd_min, assoc.region, gsd)
+        if np.all(np.diff(assoc.region) >= 0):  # rows sorted by region (as ``associate`` returns them)
+            first = np.r_[0, np.flatnonzero(np.diff(assoc.region)) + 1]
+            gsd_min[assoc.region[first]] = np.minimum.reduceat(gsd, first)
+        else:
+            np.minimum.at(gsd_min, assoc.region, gsd)
         gsd_min[counts == 0] = 0.0
         spread_r[assoc.region] = spread
     obs = np.column_stack([np.log10(np.maximum(counts, 1)), inc_mean, gsd_min, spread_r])
@@ -58,10 +62,12 @@ def pack_views(assoc: Association, geometry: np.ndarray, image: np.ndarray, max_
     """Pad each region's observation rows into fixed ``max_views`` slots."""
     n = assoc.n_regions
     rows = np.full((n, max_views), -1, int)
-    for region in range(n):
-        own = assoc.rows_of(region)
-        own = own[np.lexsort((assoc.view[own], -assoc.footprint_px[own]))][:max_views]
-        rows[region, :len(own)] = own
+    order = np.lexsort((assoc.view, -assoc.footprint_px, assoc.region))  # per region: footprint ↓, then view
+    region = assoc.region[order]
+    starts = np.searchsorted(region, np.arange(n))
+    slot = np.arange(len(order)) - starts[region]
+    keep = slot < max_views
+    rows[region[keep], slot[keep]] = order[keep]
     valid = rows >= 0
     return PackedViews(_gather(geometry, rows, valid), _gather(image, rows, valid), valid, rows)
 

@@ -32,13 +32,8 @@ class MeshDepth:
 
 def depth_from_points(view: View, points: np.ndarray, splat_px: int = 1) -> np.ndarray:
     """(H, W) z-buffer of ``points``: each point covers a (2·splat_px + 1)² square, nearest wins."""
-    uv, z = view.project(points)
-    ok = (z > 0) & np.isfinite(uv).all(1)
-    cols, rows, z = np.floor(uv[ok, 0]).astype(int), np.floor(uv[ok, 1]).astype(int), z[ok]
-    depth = np.full(view.height_px * view.width_px, np.inf)
-    for dv in range(-splat_px, splat_px + 1):
-        for du in range(-splat_px, splat_px + 1):
-            c, r = cols + du, rows + dv
-            inside = (c >= 0) & (c < view.width_px) & (r >= 0) & (r < view.height_px)
-            np.minimum.at(depth, r[inside] * view.width_px + c[inside], z[inside])
-    return depth.reshape(view.height_px, view.width_px).astype(np.float32)
+    from ofs_mission.quality.kernels import zbuffer
+
+    pts = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 3))
+    return zbuffer(pts, np.ascontiguousarray(view.r_wc), np.ascontiguousarray(view.centre), view.fx_px, view.fy_px,
+                   view.cx_px, view.cy_px, view.width_px, view.height_px, int(splat_px)).astype(np.float32)

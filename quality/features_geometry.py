@@ -47,11 +47,18 @@ class RegionCues:
     def from_points(cls, members: Sequence[np.ndarray], track_length: np.ndarray, reprojection_error_px: np.ndarray,
                     triangulation_angle_deg: np.ndarray, normals: np.ndarray | None = None) -> RegionCues:
         """Means over each region's member points (indices into the per-point arrays)."""
-        def mean(a: np.ndarray) -> np.ndarray:
-            return np.array([float(np.mean(np.asarray(a, float)[m])) for m in members])
+        sizes = np.array([len(m) for m in members], int)
+        flat = np.concatenate([np.asarray(m, int) for m in members]) if len(members) else np.zeros(0, int)
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int)
 
-        agree = np.ones(len(members)) if normals is None else np.array(
-            [float(np.linalg.norm(_unit(np.asarray(normals, float)[m]).mean(0))) for m in members])
+        def mean(a: np.ndarray) -> np.ndarray:  # segment means over each region's members
+            if len(flat) == 0:
+                return np.zeros(len(members))
+            return np.add.reduceat(np.asarray(a, float)[flat], starts, axis=0) / np.maximum(sizes, 1).reshape(
+                (-1,) + (1,) * (np.ndim(a) - 1))
+
+        agree = np.ones(len(members)) if normals is None else np.linalg.norm(mean(_unit(np.asarray(normals, float))),
+                                                                             axis=1)
         return cls(mean(track_length), mean(reprojection_error_px), mean(triangulation_angle_deg), agree)
 
 
@@ -93,9 +100,7 @@ def geometry_features(regions: RegionSet, views: Sequence[View], assoc: Associat
 
 def _direction_spread(r: np.ndarray, direction: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Per region: mean angle of its view directions from their mean; per row: this view's angle from it."""
-    mean = np.zeros((n, 3))
-    np.add.at(mean, r, direction)
-    mean = _unit(mean)
+    mean = _unit(np.column_stack([np.bincount(r, direction[:, k], minlength=n) for k in range(3)]).reshape(n, 3))
     offset = _deg(np.einsum("ma,ma->m", direction, mean[r]))
     total = np.bincount(r, offset, minlength=n)
     return total / np.maximum(np.bincount(r, minlength=n), 1), offset
@@ -105,11 +110,22 @@ def photometric_deviation(r: np.ndarray, patch_colour: np.ndarray | None, n: int
     """Per row: distance of this view's mean patch colour from the median colour over the region's views."""
     if patch_colour is None:
         return np.zeros(len(r))
-    colour = np.asarray(patch_colour, float)
-    out = np.zeros(len(r))
-    for region in np.unique(r):
-        rows = np.flatnonzero(r == region)
-        out[rows] = np.linalg.norm(colour[rows] - np.median(colour[rows], axis=0), axis=1)
+    colour = np.asarray(patch_colour, float).reshape(len(r), -1)
+    return np.linalg.norm(colour - group_median(np.asarray(r), colour)[np.asarray(r)], axis=1) if len(r) else \
+        np.zeros(0)
+
+
+def group_median(group: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """(max(group) + 1, C) per-group column medians of ``values`` (M, C) (as ``np.median``; NaN for empty groups)."""
+    n = int(group.max()) + 1 if len(group) else 0
+    counts = np.bincount(group, minlength=n)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    out = np.full((n, values.shape[1]), np.nan)
+    has = counts > 0
+    lo, hi = (starts + (counts - 1) // 2)[has], (starts + counts // 2)[has]
+    for c in range(values.shape[1]):
+        v = values[np.lexsort((values[:, c], group)), c]
+        out[has, c] = (v[lo] + v[hi]) / 2
     return out
 
 

@@ -21,6 +21,7 @@ LUMA = np.array([0.299, 0.587, 0.114])  # Rec. 601 weights, as PIL/OpenCV's grey
 ENTROPY_BINS = 32
 CLIP_LEVEL = 250 / 255
 SPECULAR_VALUE, SPECULAR_SATURATION = 0.9, 0.15
+IMAGE_THREADS = 2  # views in flight at once (the machine target is two cores)
 
 
 def patch_features(patch: np.ndarray, frame_luminance: float) -> np.ndarray:
@@ -51,51 +52,44 @@ def image_features(assoc: Association, load_image: Callable[[int], np.ndarray]) 
     box's features in O(1) pixels, instead of one pass over every patch (``patch_features`` is the
     per-patch reference the tests compare against).
     """
+    from concurrent.futures import ThreadPoolExecutor
+
     out = np.zeros((len(assoc), len(IMAGE_COLUMNS)), np.float32)
-    for j in np.unique(assoc.view):
-        rows = np.flatnonzero(assoc.view == j)
-        out[rows] = boxes_features(load_image(int(j)), assoc.box[rows])
+    order = np.argsort(assoc.view, kind="stable")
+    views, starts = np.unique(assoc.view[order], return_index=True)
+    groups = np.split(order, starts[1:]) if len(order) else []
+
+    def one(k: int) -> None:  # the compiled tables release the GIL: two views at a time on two cores
+        rows = groups[k]
+        out[rows] = boxes_features(load_image(int(views[k])), assoc.box[rows])
+
+    with ThreadPoolExecutor(max_workers=IMAGE_THREADS) as pool:
+        list(pool.map(one, range(len(views))))
     return out
 
 
 def boxes_features(image: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     """Features of many (u0, v0, u1, v1) boxes of one (H, W, 3) uint8 image, as ``patch_features`` computes them."""
-    x = np.asarray(image, float) / 255.0
-    h, w = x.shape[:2]
+    from ofs_mission.quality.kernels import box_sums, integral_tables
+
+    img = np.ascontiguousarray(image, np.uint8)
+    h, w = img.shape[:2]
     b = np.asarray(boxes, int).reshape(-1, 4)
     u0, v0 = np.clip(b[:, 0], 0, w - 1), np.clip(b[:, 1], 0, h - 1)
     u1, v1 = np.clip(np.maximum(b[:, 2], u0 + 1), 1, w), np.clip(np.maximum(b[:, 3], v0 + 1), 1, h)
-    grey = x @ LUMA
-    hi, lo = x.max(2), x.min(2)
-    sat = np.where(hi > 0, (hi - lo) / np.where(hi > 0, hi, 1.0), 0.0)
-    terms = np.stack([*np.moveaxis(x, 2, 0), *np.moveaxis(x * x, 2, 0), sat,
-                      (hi > SPECULAR_VALUE) & (sat < SPECULAR_SATURATION), hi >= CLIP_LEVEL, grey]).astype(float)
+    terms, hist, gx_t, gy_t = integral_tables(img, ENTROPY_BINS, LUMA, CLIP_LEVEL, SPECULAR_VALUE,
+                                              SPECULAR_SATURATION)
     n = ((v1 - v0) * (u1 - u0)).astype(float)
-    sums = _box_sums(_sat(terms), u0, v0, u1, v1) / n[:, None]
+    sums = box_sums(terms, u0, v0, u1, v1) / n[:, None]
     mean, sq = sums[:, :3], sums[:, 3:6]
-    gx = _box_sums(_sat(np.diff(grey, axis=1)[None] ** 2), u0, v0, np.maximum(u1 - 1, u0), v1)[:, 0]
-    gy = _box_sums(_sat(np.diff(grey, axis=0)[None] ** 2), u0, v0, u1, np.maximum(v1 - 1, v0))[:, 0]
+    gx = box_sums(gx_t, u0, v0, np.maximum(u1 - 1, u0), v1)[:, 0]
+    gy = box_sums(gy_t, u0, v0, u1, np.maximum(v1 - 1, v0))[:, 0]
     nx, ny = (v1 - v0) * (u1 - u0 - 1), (v1 - v0 - 1) * (u1 - u0)
     energy = np.where(nx > 0, gx / np.maximum(nx, 1), 0.0) + np.where(ny > 0, gy / np.maximum(ny, 1), 0.0)
-    bins = np.clip((grey * ENTROPY_BINS).astype(int), 0, ENTROPY_BINS - 1)
-    onehot = (bins[None] == np.arange(ENTROPY_BINS)[:, None, None]).astype(np.int32)
-    p = _box_sums(_sat(onehot), u0, v0, u1, v1) / n[:, None]
+    p = box_sums(hist, u0, v0, u1, v1) / n[:, None]
     with np.errstate(divide="ignore", invalid="ignore"):
         ent = -np.where(p > 0, p * np.log2(p), 0.0).sum(1)
-    frame = float(grey.mean())
+    frame = float(terms[h, w, 9]) / (h * w)
     cols = [mean, np.sqrt(np.maximum(sq - mean ** 2, 0.0)), energy, ent, sums[:, 6], sums[:, 7], sums[:, 8],
             np.full(len(b), frame), sums[:, 9] / max(frame, 1e-6)]
     return np.column_stack(cols).astype(np.float32)
-
-
-def _sat(a: np.ndarray) -> np.ndarray:
-    """Summed-area tables of channel-first (C, H, W) data, with a leading zero row and column: (C, H + 1, W + 1)."""
-    out = np.zeros((a.shape[0], a.shape[1] + 1, a.shape[2] + 1), a.dtype)
-    np.cumsum(a, axis=1, out=out[:, 1:, 1:])
-    np.cumsum(out[:, 1:, 1:], axis=2, out=out[:, 1:, 1:])
-    return out
-
-
-def _box_sums(table: np.ndarray, u0: np.ndarray, v0: np.ndarray, u1: np.ndarray, v1: np.ndarray) -> np.ndarray:
-    """(K, C) sums over the boxes."""
-    return (table[:, v1, u1] - table[:, v0, u1] - table[:, v1, u0] + table[:, v0, u0]).T.astype(float)

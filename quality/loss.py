@@ -38,6 +38,16 @@ def pairwise_rank_loss(pred: torch.Tensor, target: torch.Tensor, margin: float,
     return F.softplus(-(pred[:, None] - pred[None, :]))[pairs].mean()
 
 
+def view_rank_loss(pred: torch.Tensor, target: torch.Tensor, ok: torch.Tensor, margin: float) -> torch.Tensor:
+    """``pairwise_rank_loss`` among each region's own views: (B, V) predictions, targets and mask, computed on
+    (B, V, V) blocks instead of one (B·V)² matrix (same pairs, same mean)."""
+    t = torch.where(ok, target, torch.zeros_like(target))
+    pairs = (t[:, :, None] - t[:, None, :] > margin) & ok[:, :, None] & ok[:, None, :]
+    if not bool(pairs.any()):
+        return pred.sum() * 0.0
+    return F.softplus(-(pred[:, :, None] - pred[:, None, :]))[pairs].mean()
+
+
 def quality_loss(out: PredictorOutput, target: torch.Tensor, view_target: torch.Tensor, valid: torch.Tensor,
                  config: LossConfig | None = None, weight: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
     """The total loss and its terms; ``view_target`` (B, V) is ignored where ``valid`` is False or NaN."""
@@ -46,11 +56,11 @@ def quality_loss(out: PredictorOutput, target: torch.Tensor, view_target: torch.
     reg = (reg * weight).sum() / weight.sum() if weight is not None else reg.mean()
     rank = pairwise_rank_loss(out.region, target, c.margin)
     ok = valid.bool() & torch.isfinite(view_target)
-    group = torch.arange(len(target))[:, None].expand_as(view_target)[ok]
     aux = out.region.sum() * 0.0
     if bool(ok.any()):
         for k in range(out.view.shape[-1]):
             p, t = out.view[..., k][ok], view_target[ok]
-            aux = aux + F.smooth_l1_loss(p, t, beta=c.beta) + pairwise_rank_loss(p, t, c.margin, group)
+            aux = aux + F.smooth_l1_loss(p, t, beta=c.beta) + view_rank_loss(out.view[..., k], view_target, ok,
+                                                                            c.margin)
     total = reg + c.lambda_rank * rank + c.lambda_aux * aux
     return {"total": total, "reg": reg, "rank": rank, "aux": aux}

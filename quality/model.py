@@ -50,11 +50,36 @@ class _Branch(nn.Module):
         self.pool = nn.MultiheadAttention(c.d_model, c.heads, dropout=c.dropout, batch_first=True)
         self.estimate = nn.Linear(c.d_model, 1)
 
-    def forward(self, x: torch.Tensor, pad: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        h = self.mixer(self.embed(x), src_key_padding_mask=pad)
-        pooled, _ = self.pool(q[:, None, :], h, h, key_padding_mask=pad, need_weights=False)
-        pooled = pooled[:, 0]
+    def forward(self, x: torch.Tensor, pad: torch.Tensor | None, q: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        h = self.mixer(self.embed(x), src_key_padding_mask=pad)  # None: no padding (faster unmasked kernels)
+        if self.training:
+            pooled, _ = self.pool(q[:, None, :], h, h, key_padding_mask=pad, need_weights=False)
+            pooled = pooled[:, 0]
+        else:
+            pooled = single_query_attention(self.pool, q, h, pad)
         return pooled, self.estimate(pooled)[:, 0], self.view_head(h)[..., 0]
+
+
+def single_query_attention(mha: nn.MultiheadAttention, q: torch.Tensor, h: torch.Tensor,
+                           pad: torch.Tensor | None) -> torch.Tensor:
+    """``mha(q[:, None], h, h)[:, 0]`` (no dropout) with the key/value projections moved off the views.
+
+    With one query per region, scoresₕ = (W_q q + b_q)ₕ · (W_k h + b_k)ₕ = h · W_kₕᵀ(W_q q + b_q)ₕ + const,
+    and Σ aₜ (W_v hₜ + b_v) = W_v (Σ aₜ hₜ) + b_v, so each view costs a dot product per head instead of two
+    d × d projections (the constant drops out of the softmax). Same numbers up to rounding.
+    """
+    d, heads = mha.embed_dim, mha.num_heads
+    hd = d // heads
+    w_q, w_k, w_v = mha.in_proj_weight.split(d)
+    b_q, _, b_v = mha.in_proj_bias.split(d)
+    qh = (q @ w_q.T + b_q).view(-1, heads, hd) / hd ** 0.5  # (B, H, hd)
+    u = torch.einsum("bhe,hed->bhd", qh, w_k.view(heads, hd, d))  # (B, H, D): W_kₕᵀ qₕ
+    scores = torch.einsum("bvd,bhd->bhv", h, u)
+    if pad is not None:
+        scores = scores.masked_fill(pad[:, None, :], float("-inf"))
+    mixed = torch.einsum("bhv,bvd->bhd", scores.softmax(-1), h)  # (B, H, D): Σ aₜ hₜ per head
+    out = torch.einsum("bhd,hed->bhe", mixed, w_v.view(heads, hd, d)).reshape(-1, d) + b_v
+    return mha.out_proj(out)
 
 
 class QualityPredictor(nn.Module):
@@ -76,12 +101,15 @@ class QualityPredictor(nn.Module):
         pad = ~valid.bool()
         if bool(pad.all(1).any()):
             raise ValueError("every region needs at least one valid view")
-        keep = (~pad)[..., None]
-        geometry = torch.where(keep, geometry, torch.zeros_like(geometry))  # padding (even NaN) never enters a matmul
-        image = torch.where(keep, image, torch.zeros_like(image))
+        mask: torch.Tensor | None = None
+        if bool(pad.any()):
+            keep = (~pad)[..., None]
+            geometry = torch.where(keep, geometry, torch.zeros_like(geometry))  # padding (even NaN) stays out
+            image = torch.where(keep, image, torch.zeros_like(image))
+            mask = pad
         q = self.query(region)
-        g_vec, g_est, g_view = self.geometry(geometry, pad, q)
-        i_vec, i_est, i_view = self.image(image, pad, q)
+        g_vec, g_est, g_view = self.geometry(geometry, mask, q)
+        i_vec, i_est, i_view = self.image(image, mask, q)
         est = torch.stack([g_est, i_est], 1)
         out = self.fusion(torch.cat([g_vec, i_vec, est, region], 1))[:, 0]
         return PredictorOutput(out, est, torch.stack([g_view, i_view], -1))

@@ -129,20 +129,32 @@ def build_regions(points: np.ndarray, confidence: np.ndarray, *, normals: np.nda
     radius = local_radius(pts, options)
     tree = cKDTree(pts)
     covered = np.zeros(len(pts), bool)
-    regions: list[Region] = []
+    seeds: list[int] = []
     members: list[np.ndarray] = []
-    for seed in np.lexsort((np.arange(len(pts)), -conf)):  # most confident first, then by index
-        if covered[seed]:
-            continue
-        idx = np.asarray(tree.query_ball_point(pts[seed], radius[seed]), int)
-        covered[idx] = True
-        if len(idx) < options.min_points:
-            continue
-        idx.sort()
-        regions.append(_region(f"{chunk}:{len(regions)}", chunk, pts[seed], radius[seed], pts[idx], conf[idx],
-                               None if normals is None else np.asarray(normals, float)[idx], viewpoints))
-        members.append(idx)
-    return RegionSet(tuple(regions), tuple(members))
+    order = np.lexsort((np.arange(len(pts)), -conf))  # most confident first, then by index
+    pos = 0
+    while pos < len(order):
+        # the next uncovered candidates, queried in one call; a candidate covered by an earlier one of the
+        # same batch is skipped exactly as a one-at-a-time loop would skip it
+        window = order[pos:pos + 8 * BALL_BATCH]
+        free = np.flatnonzero(~covered[window])[:BALL_BATCH]
+        pos += int(free[-1]) + 1 if len(free) else len(window)
+        batch = window[free]
+        for seed, ball in zip(batch, tree.query_ball_point(pts[batch], radius[batch]) if len(batch) else [],
+                              strict=True):
+            if covered[seed]:
+                continue
+            idx = np.asarray(ball, int)
+            covered[idx] = True
+            if len(idx) >= options.min_points:
+                idx.sort()
+                seeds.append(int(seed))
+                members.append(idx)
+    regions = _regions_of(chunk, pts, conf, radius, seeds, members, normals, viewpoints)
+    return RegionSet(regions, tuple(members))
+
+
+BALL_BATCH = 512  # seeds per cKDTree ball query
 
 
 def _check_cloud(points: Any, confidence: Any, normals: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -159,28 +171,51 @@ def _check_cloud(points: Any, confidence: Any, normals: Any) -> tuple[np.ndarray
     return pts, conf
 
 
-def _region(rid: str, chunk: int, centre: np.ndarray, radius: float, pts: np.ndarray, conf: np.ndarray,
-            normals: np.ndarray | None, viewpoints: np.ndarray | None) -> Region:
-    evals, evecs = np.linalg.eigh(np.cov(pts.T, bias=True) if len(pts) > 1 else np.zeros((3, 3)))
+def _regions_of(chunk: int, pts: np.ndarray, conf: np.ndarray, radius: np.ndarray, seeds: list[int],
+                members: list[np.ndarray], normals: np.ndarray | None, viewpoints: np.ndarray | None
+                ) -> tuple[Region, ...]:
+    """All regions' PCA shape, normal and confidence statistics at once (segment sums over the members)."""
+    if not seeds:
+        return ()
+    sizes = np.array([len(m) for m in members])
+    flat = np.concatenate(members)
+    seg = np.repeat(np.arange(len(members)), sizes)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    mean = np.add.reduceat(pts[flat], starts) / sizes[:, None]
+    d = pts[flat] - mean[seg]
+    cov = np.add.reduceat(d[:, :, None] * d[:, None, :], starts) / sizes[:, None, None]
+    evals, evecs = np.linalg.eigh(cov)
+    smallest = evecs[:, :, 0]
+    centre = pts[np.asarray(seeds)]
     if normals is not None:
-        n = normals.sum(0)
-        n = n / np.linalg.norm(n) if np.linalg.norm(n) > 1e-12 else evecs[:, 0]
+        total = np.add.reduceat(np.asarray(normals, float)[flat], starts)
+        length = np.linalg.norm(total, axis=1, keepdims=True)
+        n = np.where(length > 1e-12, total / np.where(length > 1e-12, length, 1.0), smallest)
     else:
-        n = evecs[:, 0] * _orientation(evecs[:, 0], centre, viewpoints)
-    evals = np.maximum(evals[::-1], 0.0)
-    return Region(id=rid, chunk=int(chunk), centre_m=_tuple3(centre), normal=_tuple3(n),
-                  eigenvalues_m2=_tuple3(evals), radius_m=float(radius), point_count=len(pts),
-                  confidence=ConfidenceStats.of(conf))
+        n = smallest * _orientation(smallest, centre, viewpoints)[:, None]
+    evals = np.maximum(evals[:, ::-1], 0.0)
+    c = conf[flat]
+    c_mean = np.add.reduceat(c, starts) / sizes
+    c_std = np.sqrt(np.add.reduceat((c - c_mean[seg]) ** 2, starts) / sizes)
+    c_min = np.minimum.reduceat(c, starts)
+    from ofs_mission.quality.features_geometry import group_median
+
+    c_med = group_median(seg, c[:, None])[:, 0]
+    return tuple(Region(id=f"{chunk}:{k}", chunk=int(chunk), centre_m=_tuple3(centre[k]), normal=_tuple3(n[k]),
+                        eigenvalues_m2=_tuple3(evals[k]), radius_m=float(radius[s]), point_count=int(sizes[k]),
+                        confidence=ConfidenceStats(mean=float(c_mean[k]), min=float(c_min[k]),
+                                                   median=float(c_med[k]), std=float(c_std[k])))
+                 for k, s in enumerate(seeds))
 
 
-def _orientation(normal: np.ndarray, centre: np.ndarray, viewpoints: np.ndarray | None) -> float:
-    """+1/−1 so the normal faces the nearest viewpoint (or up when none is given)."""
+def _orientation(normal: np.ndarray, centre: np.ndarray, viewpoints: np.ndarray | None) -> np.ndarray:
+    """(N,) +1/−1 so each normal faces its nearest viewpoint (or up when none is given)."""
     if viewpoints is None or len(viewpoints) == 0:
-        towards = np.array([0.0, 0.0, 1.0])
+        towards = np.broadcast_to([0.0, 0.0, 1.0], centre.shape)
     else:
         vp = np.asarray(viewpoints, float).reshape(-1, 3)
-        towards = vp[np.argmin(np.linalg.norm(vp - centre, axis=1))] - centre
-    return -1.0 if float(normal @ towards) < 0 else 1.0
+        towards = vp[cKDTree(vp).query(centre)[1]] - centre
+    return np.where(np.einsum("ij,ij->i", normal, towards) < 0, -1.0, 1.0)
 
 
 def _tuple3(v: np.ndarray) -> tuple[float, float, float]:

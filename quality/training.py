@@ -117,10 +117,14 @@ def _tensors(data: TrainingSet, scaler: Standardiser) -> list[torch.Tensor | Non
 
 
 def save_checkpoint(path: str | Path, model: QualityPredictor, scaler: Standardiser,
-                    normaliser: TargetNormaliser | None = None, card: dict[str, Any] | None = None) -> None:
-    """Write model weights, config, input scaler, target normalisation and a model card, atomically."""
-    payload = {"schema": CHECKPOINT_SCHEMA, "config": asdict(model.config), "state": model.state_dict(),
-               "scaler": scaler.stats, "normaliser": normaliser.to_dict() if normaliser else None, "card": card or {}}
+                    normaliser: TargetNormaliser | None = None, card: dict[str, Any] | None = None,
+                    columns: dict[str, list[str]] | None = None, half: bool = False) -> None:
+    """Write model weights, config, input scaler, target normalisation, feature column names and a model
+    card, atomically; ``half`` stores floating weights as float16 (a shipped model stays small)."""
+    state = {k: v.half() if half and v.is_floating_point() else v for k, v in model.state_dict().items()}
+    payload = {"schema": CHECKPOINT_SCHEMA, "config": asdict(model.config), "state": state,
+               "scaler": scaler.stats, "normaliser": normaliser.to_dict() if normaliser else None, "card": card or {},
+               "columns": columns}
     buf = io.BytesIO()
     torch.save(payload, buf)
     atomic_write_bytes(Path(path), buf.getvalue())
@@ -128,14 +132,25 @@ def save_checkpoint(path: str | Path, model: QualityPredictor, scaler: Standardi
 
 def load_checkpoint(path: str | Path) -> tuple[QualityPredictor, Standardiser, TargetNormaliser | None, dict]:
     """Inverse of ``save_checkpoint`` (weights only: nothing in the file is executed)."""
+    return from_payload(read_checkpoint(path))
+
+
+def read_checkpoint(path: str | Path) -> dict[str, Any]:
+    """The raw checkpoint dict (schema-checked); ``columns`` is None in files written without it."""
     try:
         payload = torch.load(Path(path), map_location="cpu", weights_only=True)
     except (OSError, RuntimeError, ValueError, EOFError, pickle.UnpicklingError) as exc:
         raise QualityError(f"{path}: not a quality model checkpoint ({exc})") from None
     if not isinstance(payload, dict) or payload.get("schema") != CHECKPOINT_SCHEMA:
         raise QualityError(f"{path}: not an {CHECKPOINT_SCHEMA} checkpoint")
+    payload.setdefault("columns", None)
+    return payload
+
+
+def from_payload(payload: dict[str, Any]) -> tuple[QualityPredictor, Standardiser, TargetNormaliser | None, dict]:
+    """Model (float32, eval mode), input scaler, target normalisation and card of a checkpoint dict."""
     model = QualityPredictor(PredictorConfig(**payload["config"]))
-    model.load_state_dict(payload["state"])
+    model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in payload["state"].items()})
     scaler = Standardiser({k: (tuple(v[0]), tuple(v[1])) for k, v in payload["scaler"].items()})
     norm = TargetNormaliser.from_dict(payload["normaliser"]) if payload["normaliser"] else None
     return model.eval(), scaler, norm, payload["card"]

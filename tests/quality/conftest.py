@@ -54,3 +54,37 @@ def behind_box_view() -> View:
 def side_view() -> View:
     """A camera well to the side, looking at the hidden part of the wall past the box."""
     return View.from_angles("side", (20.0, 20.0, 3.0), 225.0, 0.0, width_px=160, height_px=120, fx_px=150.0)
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory):
+    """A complete run directory made by the real CLIs: a 60 × 60 m block, 45 photos (nadir, NE, SW at 50 m)
+    rendered at 320 × 240, COLMAP geometry, and a 30-iteration splat at 80 × 60 (error maps 4× smaller
+    than the images). RUN/captures, RUN/geometry, RUN/splat, as ``ofs quality dataset`` expects."""
+    from ofs_mission.cli import main
+
+    root = tmp_path_factory.mktemp("quality-run")
+    run = root / "run"
+    steps = [
+        ["sim", "scene", "--seed", "1", "--size", "60x60", "--preset", "block", "-o", str(root / "scene")],
+        ["plan", str(root / "scene" / "area.geojson"), "--altitude", "50", "--front-overlap", "0.6",
+         "--side-overlap", "0.5", "--directions", "nadir,NE,SW", "-o", str(root / "plan")],
+        ["sim", "capture", str(root / "plan" / "mission.json"), "--scene", str(root / "scene"), "--width", "320",
+         "--no-truth-maps", "-o", str(run / "captures")],
+        ["recon", "geometry", str(run / "captures"), "-o", str(run / "geometry")],
+        ["recon", "splat", str(run / "geometry"), "--captures", str(run / "captures"), "-o", str(run / "splat"),
+         "--iterations", "30", "--resolution", "80x60"],
+    ]
+    for args in steps:
+        assert main(args) == 0, args
+    return run
+
+
+@pytest.fixture(scope="session")
+def tiny_ds(tiny_run, tmp_path_factory):
+    """``ofs quality dataset`` of the tiny run (Base + Sparse samples and baseline cues)."""
+    from ofs_mission.cli import main
+
+    ds = tmp_path_factory.mktemp("quality-ds") / "ds"
+    assert main(["quality", "dataset", str(tiny_run), "-o", str(ds)]) == 0
+    return ds
