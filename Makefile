@@ -37,6 +37,8 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_upload.py
 	$(PY) benchmarks/bench_reacq.py
 	$(PY) benchmarks/bench_service.py
+	$(PY) benchmarks/bench_service_quality.py
+	$(PY) benchmarks/bench_assess.py
 	$(PY) benchmarks/bench_dryrun.py
 	$(PY) benchmarks/bench_capture.py
 	$(PY) benchmarks/bench_geometry.py --areas 40

@@ -35,10 +35,10 @@ AREA = {"type": "Polygon", "coordinates": [[[8.54, 47.37], [8.543, 47.37], [8.54
                                            [8.54, 47.37]]]}
 
 
-def start(data: Path) -> tuple[subprocess.Popen, str, str]:
-    """``ofs serve --port 0`` in a subprocess; returns it with its URL and token."""
-    proc = subprocess.Popen([str(Path(sys.executable).with_name("ofs")), "serve", "--data", str(data), "--port", "0"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+def start(data: Path, *extra: str) -> tuple[subprocess.Popen, str, str]:
+    """``ofs serve --port 0`` (no automatic assessments) in a subprocess; returns it with its URL and token."""
+    proc = subprocess.Popen([str(Path(sys.executable).with_name("ofs")), "serve", "--data", str(data), "--port", "0",
+                             "--no-auto-assess", *extra], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     for _ in range(300):
         info = data / "service.json"
         if info.exists() and json.loads(info.read_text())["pid"] == proc.pid:

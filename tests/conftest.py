@@ -4,3 +4,55 @@ import os
 
 os.environ.setdefault("MAVLINK20", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+# ---- the field loop's small world (ofs assess, the service's quality job, app-sim) ----------------------
+import pytest  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def tiny_quality_model(tmp_path_factory):
+    """A small Quality Predictor trained on synthetic features whose target falls with region confidence.
+
+    Stands in for the bundled model in pipeline tests: it has this version's feature columns, so
+    ``predict_quality`` accepts it, and it is trained (40 steps), not hand-set.
+    """
+    import numpy as np
+
+    from ofs_mission.quality.model import PredictorConfig
+    from ofs_mission.quality.model_io import current_columns
+    from ofs_mission.quality.training import TrainConfig, TrainingSet, save_checkpoint, train_predictor
+
+    cols = current_columns()
+    rng = np.random.default_rng(0)
+    n, v = 256, 6
+    desc = rng.normal(size=(n, len(cols["region"]))).astype(np.float32)
+    conf = rng.uniform(0, 1, n)
+    desc[:, cols["region"].index("conf_mean")] = conf
+    data = TrainingSet(descriptors=desc, geometry=rng.normal(size=(n, v, len(cols["geometry"]))).astype(np.float32),
+                       image=rng.normal(size=(n, v, len(cols["image"]))).astype(np.float32),
+                       valid=np.ones((n, v), bool), target=(1.0 - conf).astype(np.float32),
+                       view_target=np.full((n, v), np.nan, np.float32))
+    config = PredictorConfig(region_dim=len(cols["region"]), geometry_dim=len(cols["geometry"]),
+                             image_dim=len(cols["image"]), d_model=16, heads=2, ff_dim=32, fusion_dim=32)
+    model, scaler, _ = train_predictor(data, config, TrainConfig(steps=40, batch_size=32, seed=0))
+    path = tmp_path_factory.mktemp("quality-model") / "tiny.pt"
+    save_checkpoint(path, model, scaler, card={"name": "tiny-test-model", "max_views": 8}, columns=cols)
+    return path
+
+
+@pytest.fixture(scope="session")
+def tiny_field_world(tmp_path_factory):
+    """An 80 × 80 m procedural block, its survey (nadir + N + E at 45 m, 87 photos, one sortie) and the
+    sortie rendered at 160 × 120 px: (root, scene dir, mission.json, captures dir). 45 m keeps the scale
+    gap to the reacquisition strips (30 m standoff) small enough for registration at this size."""
+    from ofs_mission.cli import main
+
+    root = tmp_path_factory.mktemp("field-world")
+    assert main(["sim", "scene", "--size", "80x80", "--seed", "7", "-o", str(root / "scene")]) == 0
+    assert main(["plan", str(root / "scene" / "area.geojson"), "--altitude", "45", "--directions", "nadir,N,E",
+                 "--oblique-pitch", "-55", "--front-overlap", "0.7", "--side-overlap", "0.45",
+                 "-o", str(root / "plan")]) == 0
+    assert main(["sim", "capture", str(root / "plan" / "mission.json"), "--scene", str(root / "scene"),
+                 "--width", "160", "--no-truth-maps", "-o", str(root / "cap")]) == 0
+    return root, root / "scene", root / "plan" / "mission.json", root / "cap"

@@ -27,6 +27,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sitl": ("sitl", "Dry-run sorties (kinematic model or PX4 SITL) and report planned vs flown."),
     "app-sim": ("app_sim", "Simulate the phone app: download a sortie, upload its frames, print feedback."),
     "recon": ("recon", "Reconstruct from captures: sparse geometry, registration, Gaussian splatting."),
+    "quality": ("quality", "GS quality model: training samples, training, prediction of low-quality regions, eval."),
+    "assess": ("assess", "Between batteries: arrived frames → predicted quality → a reacquisition mission."),
 }
 
 

@@ -56,12 +56,21 @@ def check_data_dir(data_dir: Path) -> None:
               help="Largest accepted upload (frame + metadata).")
 @click.option("--read-timeout", "read_timeout_s", type=FiniteFloatRange(0.1, 3600), default=30.0, show_default=True,
               help="Seconds of silence after which a half-sent request or idle connection is closed.")
-def command(data_dir: str, host: str, port: int, max_upload_mb: float, read_timeout_s: float) -> None:
+@click.option("--quality-model", type=click.Path(dir_okay=False, exists=True), envvar="OFS_QUALITY_MODEL",
+              default=None, help="Quality Predictor of the quality job (default: the bundled model).")
+@click.option("--auto-assess/--no-auto-assess", default=True, show_default=True,
+              help="Assess each sortie when its last frame arrives (register a reacquisition sortie's frames).")
+@click.option("--reacq-max-images", type=click.IntRange(1, 10_000), default=150, show_default=True,
+              help="Most images of the reacquisition mission an automatic assessment plans.")
+def command(data_dir: str, host: str, port: int, max_upload_mb: float, read_timeout_s: float,
+            quality_model: str | None, auto_assess: bool, reacq_max_images: int) -> None:
     """Serve the workstation API (/v1, OpenAPI at /docs) and the status page at /."""
     check_data_dir(Path(data_dir))
     from ofs_mission.service.config import MIB, ServiceConfig
     from ofs_mission.service.server import serve
 
     config = ServiceConfig(data_dir=Path(data_dir), max_upload_bytes=int(max_upload_mb * MIB),
-                           read_timeout_s=read_timeout_s)
+                           read_timeout_s=read_timeout_s, auto_jobs=auto_assess,
+                           auto_quality_params={"max_images": reacq_max_images},
+                           quality_model=Path(quality_model).resolve() if quality_model else None)
     serve(config, host, port, echo=lambda line: click.echo(line, err=False))

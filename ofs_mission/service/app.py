@@ -19,6 +19,7 @@ from ofs_mission.service.config import ServiceConfig
 from ofs_mission.service.jobs import JobRunner
 from ofs_mission.service.limits import RequestGuardMiddleware
 from ofs_mission.service.storage import Store, private_dir
+from ofs_mission.service.triggers import AutoJobs
 
 log = logging.getLogger(__name__)
 API_VERSION = "v1"
@@ -35,7 +36,10 @@ class ServiceState:
         self.recovered = self.store.recover()
         self._missions: dict[str, Mission] = {}
         self._lock = threading.Lock()
-        self.jobs = JobRunner(self.store, workers=config.job_workers, mission_of=self.mission)
+        self.jobs = JobRunner(self.store, workers=config.job_workers, mission_of=self.mission,
+                              options={"quality_model": config.quality_model})
+        self.auto_jobs = AutoJobs(self.store, self.jobs, enabled=config.auto_jobs,
+                                  quality_params=config.auto_quality_params)
 
     def mission(self, survey_id: str) -> Mission:
         """The survey's mission (missions never change, so each is read once); 404 if unknown."""
@@ -73,7 +77,7 @@ def require_token_or_cookie(request: Request) -> None:
 
 def create_app(config: ServiceConfig) -> FastAPI:
     """The service application for ``config``; opening it recovers from any earlier crash."""
-    from ofs_mission.service import routes_captures, routes_surveys, status_page
+    from ofs_mission.service import routes_assess, routes_captures, routes_surveys, status_page
 
     state = ServiceState(config)
 
@@ -90,6 +94,7 @@ def create_app(config: ServiceConfig) -> FastAPI:
     _add_docs(app)
     app.include_router(routes_surveys.router, prefix=f"/{API_VERSION}", dependencies=secured)
     app.include_router(routes_captures.router, prefix=f"/{API_VERSION}", dependencies=secured)
+    app.include_router(routes_assess.router, prefix=f"/{API_VERSION}", dependencies=secured)
     app.include_router(status_page.router)
 
     @app.get(f"/{API_VERSION}/health", tags=["service"])

@@ -20,6 +20,9 @@ class ServiceConfig:
     max_metadata_bytes: int = 64 * 1024
     job_workers: int = 1
     read_timeout_s: float = 30.0  # silence after which a half-sent request or idle connection is closed
+    quality_model: Path | None = None  # the quality job's Quality Predictor (None: the bundled model)
+    auto_jobs: bool = True  # assess a sortie (register a reacquisition sortie) when its last frame arrives
+    auto_quality_params: dict | None = None  # the operator's limits for those quality jobs (JOB_PARAMS names)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "data_dir", Path(self.data_dir))

@@ -73,6 +73,8 @@ async def upload_capture(survey_id: str, request: Request) -> JSONResponse:
         state.store.add_capture, survey_id, record.id, record.sortie, record.leg, sha, meta_hash, meta,
         data, content_type, IMAGE_TYPES[content_type])
     if created:
+        await run_in_threadpool(state.auto_jobs.on_capture, survey_id, mission, record.sortie, record.leg,
+                                record.photo_index)
         return JSONResponse({"status": "stored", "capture": stored.to_dict()}, status_code=201)
     if stored.sha256 == sha and stored.meta_hash == meta_hash:
         return JSONResponse({"status": "already stored", "capture": stored.to_dict()}, status_code=200)

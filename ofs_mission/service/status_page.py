@@ -56,15 +56,17 @@ def _body(request: Request, surveys: list[dict[str, Any]], chosen: dict[str, Any
     captures = state.store.list_captures(chosen["id"])
     job = state.store.latest_job(chosen["id"], "coverage")
     report = job["result"] if job else None
+    assessment = latest_assessment(state.store, chosen["id"])
     prog = progress_view(mission, captures)
     parts.append(f"<h2>{html.escape(chosen['name'])} <small>{chosen['id']}</small></h2>")
     parts.append(f"<p id='received'>Received captures: <b id='received-count'>{len(captures)}</b> of "
                  f"{prog['planned_images']} planned</p>")
-    parts.append(_svg(mission, captures, report))
+    parts.append(_svg(mission, captures, report, assessment))
     rows = "".join(f"<tr><td>{s['number']}</td><td>{s['received_images']} / {s['planned_images']}</td>"
                    f"<td>{s['legs_complete']} / {s['legs_total']}</td></tr>" for s in prog["sorties"])
     parts.append(f"<table><tr><th>sortie</th><th>images</th><th>strips complete</th></tr>{rows}</table>")
     parts.append(_coverage_table(report))
+    parts.append(targets_table(assessment))
     return "".join(parts)
 
 
@@ -82,13 +84,17 @@ def _coverage_table(report: dict[str, Any] | None) -> str:
             f"<th>gap m²</th></tr>{rows}</table>")
 
 
-def _svg(mission: Any, captures: list[Any], report: dict[str, Any] | None) -> str:
-    """Area, strips, received positions and gaps, drawn north-up in the local frame."""
+def _svg(mission: Any, captures: list[Any], report: dict[str, Any] | None,
+         assessment: dict[str, Any] | None = None) -> str:
+    """Area, strips, received positions, gaps, and the latest assessment's targets and proposed strips."""
     frame = mission.frame
     area = shape(mission.area)
     extent = [np.asarray(area.convex_hull.exterior.coords)[:, :2]]
     extent.append(np.array([[w.lon_deg, w.lat_deg] for leg in mission.legs for w in leg.waypoints]))
     extent.append(np.array([[mission.home.lon_deg, mission.home.lat_deg]]))
+    if assessment:
+        extent += [line for line in assessment["strips"] if len(line)]
+        extent += [np.array([m["lonlat"] for m in assessment["markers"]]).reshape(-1, 2)]
     xy = frame.to_local_array(np.concatenate(extent))
     lo, hi = xy.min(axis=0) - 20.0, xy.max(axis=0) + 20.0
     lo, hi = (lo + hi) / 2 - (hi - lo).max() / 2, (lo + hi) / 2 + (hi - lo).max() / 2  # square, centred
@@ -119,12 +125,68 @@ def _svg(mission: Any, captures: list[Any], report: dict[str, Any] | None) -> st
             x, y = p.split(",")
             colour = COLOURS.get(mission.legs[c.leg].direction, "#555") if c.leg < len(mission.legs) else "#555"
             out.append(f"<circle class='capture' cx='{x}' cy='{y}' r='2.5' fill='{colour}'/>")
+    out += _assessment_svg(assessment, pts)
     hx, hy = pts(np.array([[mission.home.lon_deg, mission.home.lat_deg]])).split(",")
     out.append(f"<rect class='home' x='{float(hx) - 5}' y='{float(hy) - 5}' width='10' height='10' fill='#000'/>")
     legend = " ".join(f"<tspan fill='{c}'>■ {d}</tspan>" for d, c in COLOURS.items())
     out.append(f"<text x='8' y='{SIZE_PX - 8}' font-size='12'>N ↑ · {100 * scale:.0f} px = 100 m · {legend} "
-               "<tspan fill='#c00'>■ gap</tspan> · ■ home</text></svg>")
+               "<tspan fill='#c00'>■ gap</tspan> · <tspan fill='#e0a'>▬ proposed strip</tspan> · "
+               "● target (predicted error) · ■ home</text></svg>")
     return "".join(out)
+
+
+def latest_assessment(store: Any, survey_id: str) -> dict[str, Any] | None:
+    """Markers (lon/lat, predicted error) and proposed strips (lon/lat lines) of the newest quality job."""
+    import json
+
+    from ofs_mission.mission import load_mission
+    from ofs_mission.service.quality_job import job_dir
+
+    job = store.latest_job(survey_id, "quality")
+    if job is None:
+        return None
+    out = job_dir(store, survey_id, job["id"]) / "out"
+    try:
+        features = json.loads((out / "markers.geojson").read_text())["features"]
+        reacq = load_mission(out / "mission.json")
+    except (OSError, ValueError, KeyError):
+        return None
+    markers = [{"lonlat": f["geometry"]["coordinates"][:2], **f["properties"]} for f in features]
+    strips = [np.array([[lon, lat] for lat, lon in leg.photos]) for leg in reacq.legs]
+    return {"job": job["id"], "markers": markers, "strips": strips, "images": reacq.summary.image_count,
+            "reacquisition_survey": (job["result"] or {}).get("reacquisition_survey")}
+
+
+def _assessment_svg(assessment: dict[str, Any] | None, pts: Any) -> list[str]:
+    if not assessment:
+        return []
+    from ofs_mission.quality.outputs import error_colours
+
+    out = [f"<polyline class='reacq-strip' points='{pts(line)}' fill='none' stroke='#e0a' stroke-width='3'/>"
+           for line in assessment["strips"] if len(line) > 1]
+    errors = np.array([m["predicted_error"] for m in assessment["markers"]], float)
+    for m, rgb in zip(assessment["markers"], error_colours(errors), strict=True):
+        x, y = pts(np.array([m["lonlat"]])).split(",")
+        fill = "#" + "".join(f"{int(c):02x}" for c in rgb)
+        out.append(f"<circle class='marker' cx='{x}' cy='{y}' r='6' fill='{fill}' stroke='#000' "
+                   f"data-error='{m['predicted_error']:.3f}'><title>target {m['rank']}: predicted error "
+                   f"{m['predicted_error']:.2f}</title></circle>"
+                   f"<text class='marker-label' x='{float(x) + 7:.1f}' y='{float(y) - 4:.1f}' font-size='10'>"
+                   f"{m['rank']}: {m['predicted_error']:.2f}</text>")
+    return out
+
+
+def targets_table(assessment: dict[str, Any] | None) -> str:
+    """Each target's rank, predicted error and height, and the size of the proposed reacquisition."""
+    if not assessment:
+        return "<p id='assessment'>No quality assessment yet.</p>"
+    rows = "".join(f"<tr><td>{m['rank']}</td><td>{m['predicted_error']:.2f}</td><td>{m['height_m']:.1f}</td>"
+                   f"<td>{m['radius_m']:.1f}</td></tr>" for m in assessment["markers"])
+    return (f"<p id='assessment'>Quality assessment {assessment['job']}: <b id='target-count'>"
+            f"{len(assessment['markers'])}</b> target(s); proposed reacquisition: {len(assessment['strips'])} "
+            f"strips, {assessment['images']} images (survey {html.escape(str(assessment['reacquisition_survey']))})"
+            "</p><table id='targets'><tr><th>target</th><th>predicted error</th><th>height m</th>"
+            f"<th>radius m</th></tr>{rows}</table>")
 
 
 def _fmt(value: float | None) -> str:

@@ -135,6 +135,12 @@ class Store:
                 "LEFT JOIN captures c ON c.survey_id = s.id GROUP BY s.id ORDER BY s.created_at").fetchall()
         return [{"id": r[0], "name": r[1], "created_at": r[2], "capture_count": r[3]} for r in rows]
 
+    def survey_request(self, survey_id: str) -> dict[str, Any]:
+        """The request a survey was made from (a reacquisition survey: its parent survey and quality job)."""
+        with self._lock:
+            row = self._db.execute("SELECT request_json FROM surveys WHERE id = ?", (survey_id,)).fetchone()
+        return {} if row is None else dict(json.loads(row[0]))
+
     def mission_path(self, survey_id: str) -> Path:
         """Where the survey's ``ofs.mission/1`` file lives."""
         return self.survey_dir(survey_id) / "mission.json"
@@ -163,6 +169,12 @@ class Store:
         with self._lock:
             return int(self._db.execute("SELECT COUNT(*) FROM captures WHERE survey_id = ?",
                                         (survey_id,)).fetchone()[0])
+
+    def sortie_capture_count(self, survey_id: str, sortie: int) -> int:
+        """How many captures of one sortie (0-based) are committed."""
+        with self._lock:
+            return int(self._db.execute("SELECT COUNT(*) FROM captures WHERE survey_id = ? AND sortie = ?",
+                                        (survey_id, sortie)).fetchone()[0])
 
     def add_capture(self, survey_id: str, capture_id: str, sortie: int, leg: int, sha256: str,
                     meta_hash: str, metadata: dict[str, Any], data: bytes, content_type: str,
@@ -254,6 +266,15 @@ class Store:
                                    "AND state = ? ORDER BY created_at DESC LIMIT 1",
                                    (survey_id, kind, state)).fetchone()
         return None if row is None else _job(row)
+
+    def list_jobs(self, survey_id: str, kind: str | None = None) -> list[dict[str, Any]]:
+        """The survey's jobs (of one kind, or all), oldest first, without their results."""
+        with self._lock:
+            rows = self._db.execute("SELECT id, survey_id, kind, params_json, state, created_at, started_at, "
+                                    "finished_at, NULL, error FROM jobs WHERE survey_id = ? "
+                                    "AND (? IS NULL OR kind = ?) ORDER BY created_at",
+                                    (survey_id, kind, kind)).fetchall()
+        return [_job(r) for r in rows]
 
     # ---- start-up recovery ---------------------------------------------------------------------
     def recover(self) -> dict[str, int]:

@@ -1,8 +1,9 @@
-"""Reacquisition suggestion for coverage gaps, behind one function so the real planner can replace it.
+"""The coverage job's quick reacquisition suggestion for flat coverage gaps (seconds, no reconstruction).
 
-``ofs_mission.reacq.plan_reacquisition`` needs low-quality targets and surface samples, which only a
-quality job yields; for flat coverage gaps the suggestion is a small survey of the gap polygons (grown by
-a margin) in just the directions that have gaps, planned by the ordinary survey planner.
+The real planner runs in the ``quality`` job (``ofs assess``: geometry → predicted quality → targets →
+``ofs_mission.reacq.plan_reacquisition``), whose mission becomes a reacquisition survey the phone flies.
+Until that answer arrives, this suggestion is a small survey of the gap polygons (grown by a margin) in
+just the directions that have gaps, planned by the ordinary survey planner.
 """
 
 from __future__ import annotations

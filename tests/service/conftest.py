@@ -57,6 +57,8 @@ def start_service(data_dir: Path, port: int = 0, *extra: str) -> Service:
     info = data_dir / "service.json"
     info.unlink(missing_ok=True)
     log = open(data_dir.parent / f"{data_dir.name}-serve.log", "ab")  # noqa: SIM115 - closed with the process
+    if "--auto-assess" not in extra:  # heavy jobs only where a test asks for them
+        extra = ("--no-auto-assess", *extra)
     proc = subprocess.Popen([OFS, "serve", "--data", str(data_dir), "--port", str(port), *extra],
                             stdout=log, stderr=subprocess.STDOUT)
     deadline = time.monotonic() + 30

@@ -42,7 +42,12 @@ def _readable(reply, data_dir) -> str:
 
 
 def _concrete(path: str, ctx: dict) -> str:
-    return (path.replace("{survey_id}", ctx["sid"]).replace("{sortie}", "1").replace("{job_id}", ctx["job"]))
+    return (path.replace("{survey_id}", ctx["sid"]).replace("{sortie}", "1").replace("{job_id}", ctx["job"])
+            .replace("{name}", "markers.geojson"))
+
+
+# GETs of what only a finished quality job has: this module's survey has none, so a readable 404 / 409
+NEEDS_ASSESSMENT = {"/v1/jobs/{job_id}/files/{name}", "/v1/surveys/{survey_id}/assessment"}
 
 
 def test_every_route_with_malformed_bodies_is_4xx_or_ignores_the_body(service, ctx):
@@ -55,7 +60,10 @@ def test_every_route_with_malformed_bodies_is_4xx_or_ignores_the_body(service, c
                         reply = c.request(method.upper(), _concrete(path, ctx), content=body,
                                           headers={"Content-Type": ctype})
                         walked += 1
-                        if method == "get":
+                        if method == "get" and path in NEEDS_ASSESSMENT:
+                            assert reply.status_code in (404, 409), (path, reply.status_code)
+                            _readable(reply, service.data_dir)
+                        elif method == "get":
                             assert reply.status_code == 200, (path, reply.status_code)  # a GET ignores its body
                         else:
                             _readable(reply, service.data_dir)
