@@ -23,8 +23,8 @@ from ofs_mission.cli.options import json_option, output_dir_option
 @click.option("--max-features", type=int, default=2048, show_default=True, help="SIFT features per image.")
 @click.option("--pairs", "pair_neighbours", type=int, default=12, show_default=True,
               help="Footprint-overlap partners per image.")
-@click.option("--ba-rounds", type=int, default=2, show_default=True,
-              help="Rounds of pose-prior bundle adjustment + retriangulation.")
+@click.option("--ba-rounds", type=int, default=6, show_default=True,
+              help="Most rounds of pose-prior bundle adjustment + retriangulation (stops when cameras settle).")
 @click.option("--gnss-sigma", type=float, default=1.5, show_default=True, help="Horizontal GNSS 1-sigma [m].")
 @click.option("--threads", type=int, default=0, show_default=True, help="Threads (0 = all cores).")
 @click.option("--force", is_flag=True, help="Replace an earlier result in OUT.")

@@ -1,8 +1,9 @@
 """The default backend: COLMAP (pycolmap, CPU) with known poses first.
 
 Per chunk: copy the features database, match the chunk's footprint pairs with geometric
-verification, triangulate with the prior poses, then rounds of pose-prior bundle adjustment and
-retriangulation, then point filtering. The chunk model stays in the priors' ENU frame.
+verification (pairs the pipeline already matched are skipped), triangulate with the prior poses,
+then rounds of pose-prior bundle adjustment and retriangulation until the cameras stop moving, then
+point filtering. The chunk model stays in the priors' ENU frame.
 """
 
 from __future__ import annotations
@@ -42,12 +43,8 @@ class ColmapBackend:
         rec = ops.triangulate(rec, db, Path(job.image_dir), work / "scratch", job.options)
         timings["triangulate"] = time.perf_counter() - t
         t = time.perf_counter()
-        for _ in range(job.options.ba_rounds):
-            if rec.num_points3D() == 0:
-                break
-            ops.filter_points(rec, job.options, job.priors)  # outliers out before they pull on poses
-            ops.pose_prior_ba(rec, job.priors, job.options)
-            rec = ops.triangulate(rec, db, Path(job.image_dir), work / "scratch", job.options)
+        rec, moves = ops.refine(rec, db, Path(job.image_dir), work / "scratch", job.priors, job.options,
+                                job.options.ba_rounds)
         timings["bundle_adjust"] = time.perf_counter() - t
         removed = ops.filter_points(rec, job.options, job.priors)
         model = work / "model"
@@ -56,4 +53,6 @@ class ColmapBackend:
         shutil.rmtree(work / "scratch", ignore_errors=True)
         return ChunkResult(chunk_id=job.chunk_id, model_dir=str(model), database=str(db), timings_s=timings,
                            stats={"pairs": len(job.pairs), "points": rec.num_points3D(),
-                                  "filtered_observations": removed})
+                                  "filtered_observations": removed,
+                                  "ba_rounds": len(moves),
+                                  "ba_median_move_m": [round(m, 4) if m != float("inf") else None for m in moves]})

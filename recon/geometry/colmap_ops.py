@@ -133,6 +133,39 @@ def pose_prior_ba(rec: pycolmap.Reconstruction, priors: Sequence[PosePriorENU], 
     pycolmap.create_pose_prior_bundle_adjuster(ba, prior_opts, config, pose_priors(rec, priors), rec).solve()
 
 
+def centres(rec: pycolmap.Reconstruction) -> dict[str, np.ndarray]:
+    """Registered images' camera centres by name."""
+    return {rec.image(i).name: rec.image(i).projection_center() for i in rec.reg_image_ids()}
+
+
+def median_move_m(before: dict[str, np.ndarray], after: dict[str, np.ndarray]) -> float:
+    """Median distance the cameras registered in both moved (inf when none are)."""
+    moves = [float(np.linalg.norm(after[n] - before[n])) for n in after.keys() & before.keys()]
+    return float(np.median(moves)) if moves else float("inf")
+
+
+def refine(rec: pycolmap.Reconstruction, db_path: Path, image_dir: Path, scratch: Path,
+           priors: Sequence[PosePriorENU], options: GeometryOptions,
+           max_rounds: int) -> tuple[pycolmap.Reconstruction, list[float]]:
+    """Rounds of filter → pose-prior BA → retriangulation until a round moves the median camera by less
+    than ``options.ba_converged_m`` (or ``max_rounds``); returns the model and each round's median move.
+
+    From 1.5 m GNSS priors the cameras need several rounds: each retriangulation recovers the tracks the
+    previous poses were too far off to keep (152-image block: 0.79, 0.88, 0.33, 0.07, 0.008 m moved)."""
+    moves: list[float] = []
+    for _ in range(max_rounds):
+        if rec.num_points3D() == 0:
+            break
+        before = centres(rec)
+        filter_points(rec, options, priors)  # outliers out before they pull on poses
+        pose_prior_ba(rec, priors, options)
+        rec = triangulate(rec, db_path, image_dir, scratch, options)
+        moves.append(median_move_m(before, centres(rec)))
+        if moves[-1] < options.ba_converged_m:
+            break
+    return rec, moves
+
+
 BOUNDS_RANGE = 5.0  # footprint rays kept out to 5 × the camera height for the survey box
 
 

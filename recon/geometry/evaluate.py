@@ -10,8 +10,9 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
+import pycolmap
 
-from ofs_mission.recon.geometry.align import estimate_sim3
+from ofs_mission.recon.geometry.align import Sim3, estimate_sim3
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -37,8 +38,13 @@ def pose_errors(est_centres: np.ndarray, est_r_wc: np.ndarray, true_centres: np.
                 true_r_wc: np.ndarray) -> dict[str, np.ndarray]:
     """Per-image centre error (raw and after Sim(3) to truth) and rotation error."""
     raw = np.linalg.norm(est_centres - true_centres, axis=1)
+    aligned = raw
     sim = estimate_sim3(est_centres, true_centres, max_error_m=3.0)
-    aligned = np.linalg.norm(sim.apply(est_centres) - true_centres, axis=1) if sim else raw
+    if sim is not None:  # RANSAC picks the inliers, a least-squares fit over them is the Sim(3) (order-free)
+        inl = np.linalg.norm(sim.apply(est_centres) - true_centres, axis=1) <= 3.0
+        fit = pycolmap.estimate_sim3d(est_centres[inl], true_centres[inl]) if inl.sum() >= 3 else None
+        sim = Sim3.from_pycolmap(fit) if fit is not None else sim
+        aligned = np.linalg.norm(sim.apply(est_centres) - true_centres, axis=1)
     rel = np.einsum("nij,nkj->nik", est_r_wc, true_r_wc)
     cos = (np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0
     return {"centre_m": raw, "centre_sim3_m": aligned, "rotation_deg": np.degrees(np.arccos(np.clip(cos, -1, 1)))}

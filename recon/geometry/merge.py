@@ -90,9 +90,7 @@ def merge_chunks(chunks: Sequence[Chunk], results: Sequence[ChunkResult], priors
     merge_databases(features_db, results, out_db)
     rec = ops.model_from_priors(out_db, priors, poses)
     rec = ops.triangulate(rec, out_db, image_dir, work / "merge_scratch", options)
-    for _ in range(options.merge_ba_rounds):  # joint refinement across the chunk seams
-        ops.filter_points(rec, options, priors)
-        ops.pose_prior_ba(rec, priors, options)
-        rec = ops.triangulate(rec, out_db, image_dir, work / "merge_scratch", options)
+    # joint refinement across the chunk seams, which also spreads the datum over every image's prior
+    rec, _ = ops.refine(rec, out_db, image_dir, work / "merge_scratch", priors, options, options.merge_ba_rounds)
     ops.filter_points(rec, options, priors)
     return rec, sims

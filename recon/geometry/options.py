@@ -15,8 +15,9 @@ class GeometryOptions:
     first_octave: int = -1
     pair_neighbours: int = 12
     min_pair_score: float = 0.1
-    ba_rounds: int = 2
-    ba_max_iterations: int = 50
+    ba_rounds: int = 6  # at most; a chunk stops once a round moves the median camera < ba_converged_m
+    ba_converged_m: float = 0.02
+    ba_max_iterations: int = 25
     merge_ba_rounds: int = 1  # pose-prior BA rounds on the merged model (several chunks only)
     gnss_sigma_m: float = 1.5
     height_sigma_m: float = 0.5
@@ -34,6 +35,8 @@ class GeometryOptions:
             raise ReconstructionError(f"pair_neighbours must be ≥ 1, got {self.pair_neighbours}")
         if self.ba_rounds < 0 or self.merge_ba_rounds < 0 or self.ba_max_iterations < 1:
             raise ReconstructionError("BA rounds must be ≥ 0 and ba_max_iterations ≥ 1")
+        if self.ba_converged_m < 0:
+            raise ReconstructionError(f"ba_converged_m must be ≥ 0, got {self.ba_converged_m}")
         if self.gnss_sigma_m <= 0 or self.height_sigma_m <= 0:
             raise ReconstructionError("GNSS and height sigmas must be positive")
         if self.chunk_images < 3:

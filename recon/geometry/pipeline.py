@@ -1,5 +1,6 @@
-"""``run_geometry``: captures → pose priors → footprint pairs and chunks → chunk jobs → Sim(3) merge →
-confidence → OUT (``sparse/0``, ``points.ply``, ``geometry.json``, ``database.db``, ``geometry.png``)."""
+"""``run_geometry``: captures → pose priors → footprint pairs and chunks → SIFT and matching of every pair
+once → chunk jobs → Sim(3) merge → confidence → OUT (``sparse/0``, ``points.ply``, ``geometry.json``,
+``database.db``, ``geometry.png``)."""
 
 from __future__ import annotations
 
@@ -88,6 +89,13 @@ def run_geometry(captures_dir: str | Path, out_dir: str | Path, options: Geometr
             ops.extract_features(features_db, inputs.image_dir, priors, options)
         timings["features"] = time.perf_counter() - t
         tick("features (SIFT)", 1, 1)
+        if backend == "colmap":  # every pair once: chunks that share images then skip what is matched
+            t = time.perf_counter()
+            tick("matching", 0, 1)
+            ops.match_pairs(features_db, [(priors[a].name, priors[b].name) for a, b in pairs], work / "pairs.txt",
+                            options)
+            timings["matching"] = time.perf_counter() - t
+            tick("matching", 1, 1)
         jobs = chunk_jobs(chunks, pairs, priors, inputs.image_dir, features_db, work, options, backend, checkpoint)
         t = time.perf_counter()
         done = [0]

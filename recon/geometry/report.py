@@ -63,7 +63,9 @@ def points_summary(table: PointTable) -> dict[str, Any]:
     return {"count": int(len(table.ids)), "median_track_length": float(np.median(table.track_length)),
             "median_reprojection_error_px": float(np.median(table.reprojection_error_px)),
             "median_triangulation_angle_deg": float(np.median(table.triangulation_angle_deg)),
-            "median_confidence": float(np.median(table.confidence))}
+            "median_confidence": float(np.median(table.confidence)),
+            **({"median_uncertainty_m": float(np.median(table.uncertainty_m))}
+               if table.uncertainty_m is not None else {})}
 
 
 def write_outputs(stage: Path, rec: pycolmap.Reconstruction, inputs: CaptureInputs,

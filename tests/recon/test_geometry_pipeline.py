@@ -89,6 +89,7 @@ def test_geometry_recovers_poses_and_points_against_truth(world, base):
     assert s.centre_error_median_m < 0.5 * prior_err
     assert s.rotation_error_median_deg < 0.5  # priors: 1° heading noise
     assert s.point_error_median_m < 0.4 and s.point_within_1m > 0.85
+    assert s.confidence_spearman < -0.2  # confident points lie closer to the mesh (−0.31 measured)
     assert len(ply) == rec.num_points3D() == doc["points"]["count"] > 500
 
 
@@ -96,7 +97,12 @@ def test_geometry_outputs_are_consistent(base):
     base_dir, _, out, doc = base
     assert doc["schema"] == "ofs.geometry/1" and doc["backend"]["name"] == "colmap"
     assert doc["backend"]["versions"]["pycolmap"] == pycolmap.__version__
-    assert set(doc["timings_s"]) >= {"features", "chunks", "merge", "write"}
+    assert set(doc["timings_s"]) >= {"features", "matching", "chunks", "merge", "write"}
+    for chunk in doc["chunks"]:  # BA rounds run until the median camera moves < ba_converged_m, at most ba_rounds
+        moves = chunk["stats"]["ba_median_move_m"]
+        assert 1 <= chunk["stats"]["ba_rounds"] == len(moves) <= OPTIONS.ba_rounds
+        assert moves[-1] < OPTIONS.ba_converged_m or len(moves) == OPTIONS.ba_rounds
+        assert all(m >= OPTIONS.ba_converged_m for m in moves[:-1])
     manifest = load_captures(base_dir)
     assert doc["frame"]["origin_lat_deg"] == manifest.origin.lat_deg
     assert [e["name"] for e in doc["images"]] == [r.file_name for r in manifest.records]

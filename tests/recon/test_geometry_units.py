@@ -9,7 +9,16 @@ import pytest
 from ofs_mission.errors import ReconstructionError
 from ofs_mission.recon.geometry.align import Sim3, chain_order, estimate_sim3
 from ofs_mission.recon.geometry.chunks import split_chunks
-from ofs_mission.recon.geometry.confidence import PointTable, combined_confidence, max_triangulation_angle_deg
+from ofs_mission.recon.geometry.colmap_ops import median_move_m
+from ofs_mission.recon.geometry.confidence import (
+    NOISE_FLOOR_PX,
+    UNCERTAINTY_SCALE_M,
+    PointTable,
+    max_triangulation_angle_deg,
+    triangulation_sigma,
+    uncertainty_confidence,
+    uncertainty_m,
+)
 from ofs_mission.recon.geometry.executor import run_jobs
 from ofs_mission.recon.geometry.pairs import footprint, footprint_pairs
 from ofs_mission.recon.geometry.ply import read_points_ply, write_points_ply
@@ -81,13 +90,54 @@ def test_sim3_is_recovered_despite_outliers():
     assert np.allclose(back.apply(src), truth.apply(src), atol=1e-9)
 
 
-def test_confidence_is_bounded_and_orders_the_cues():
-    assert combined_confidence(np.array([2]), np.array([0.0]), np.array([0.0]))[0] == 0.0
-    c = combined_confidence(np.array([2, 4, 8, 8]), np.array([1.0, 0.5, 0.2, 3.0]), np.array([3.0, 10, 30, 30]))
-    assert np.all((c >= 0) & (c <= 1)) and c[0] < c[1] < c[2] and c[3] < c[2]
+def _nadir_obs(point: np.ndarray, centres: np.ndarray, f: float = 100.0):  # type: ignore[no-untyped-def]
+    r = np.diag([1.0, -1.0, -1.0])  # looking straight down (x right, y down in the image)
+    xyz_cam = np.array([r @ (point - c) for c in centres])
+    n = len(centres)
+    return np.zeros(n, int), xyz_cam, np.repeat(r[None], n, axis=0), np.full(n, f), np.full(n, f)
+
+
+def test_triangulation_sigma_is_the_hand_computed_two_view_covariance():
+    # two nadir cameras at (±b, 0, h), f = 100 px, point at the origin: information (f/h)²·diag(2, 2, 2b²/h²),
+    # so σ = (h/f)·sqrt(1/2 + 1/2 + h²/(2b²)); h = 10, b = 10: 0.1·sqrt(1.5)
+    sigma = triangulation_sigma(*_nadir_obs(np.zeros(3), np.array([[-10.0, 0, 10], [10.0, 0, 10]])), n_points=1)
+    assert sigma[0] == pytest.approx(0.1 * np.sqrt(1.5), rel=1e-9)
+    # half the baseline: depth is worse fixed, h²/(2b²) = 2 → 0.1·sqrt(3)
+    narrow = triangulation_sigma(*_nadir_obs(np.zeros(3), np.array([[-5.0, 0, 10], [5.0, 0, 10]])), n_points=1)
+    assert narrow[0] == pytest.approx(0.1 * np.sqrt(3.0), rel=1e-9)
+    # a third, central view adds (f/h)² to x and y only: diag(3, 3, 2) (f/h)² → 0.1·sqrt(1/3 + 1/3 + 1/2)
+    three = triangulation_sigma(*_nadir_obs(np.zeros(3), np.array([[-10.0, 0, 10], [0.0, 0, 10], [10.0, 0, 10]])),
+                                n_points=1)
+    assert three[0] == pytest.approx(0.1 * np.sqrt(2 / 3 + 0.5), rel=1e-9)
+    # one view cannot fix a point
+    assert np.isinf(triangulation_sigma(*_nadir_obs(np.zeros(3), np.array([[0.0, 0, 10]])), n_points=1)[0])
+
+
+def test_triangulation_sigma_keeps_points_apart():
+    idx, xyz, r, fx, fy = _nadir_obs(np.zeros(3), np.array([[-10.0, 0, 10], [10.0, 0, 10]]))
+    idx2, xyz2, r2, fx2, fy2 = _nadir_obs(np.zeros(3), np.array([[-5.0, 0, 10], [5.0, 0, 10]]))
+    both = triangulation_sigma(np.r_[idx, idx2 + 1], np.r_[xyz, xyz2], np.r_[r, r2], np.r_[fx, fx2],
+                               np.r_[fy, fy2], n_points=2)
+    assert both == pytest.approx([0.1 * np.sqrt(1.5), 0.1 * np.sqrt(3.0)], rel=1e-9)
+
+
+def test_confidence_falls_with_the_predicted_uncertainty():
+    # σ per px 0.2 m, errors 0 and 0.7 px: (0 + 0.3)·0.2 = 0.06 m and (0.7 + 0.3)·0.2 = 0.2 m
+    assert uncertainty_m(np.array([0.2, 0.2]), np.array([0.0, 0.7])) == pytest.approx(
+        [0.2 * NOISE_FLOOR_PX, 0.2 * (0.7 + NOISE_FLOOR_PX)])
+    c = uncertainty_confidence(np.array([0.0, UNCERTAINTY_SCALE_M, 1.0, np.inf]))
+    assert c == pytest.approx([1.0, np.exp(-1.0), np.exp(-1.0 / UNCERTAINTY_SCALE_M), 0.0])
     # two cameras 20 m apart, 10 m above a point between them: 2·atan(10/10) = 90°
     angle = max_triangulation_angle_deg(np.zeros(3), np.array([[-10.0, 0, 10], [10.0, 0, 10]]))
     assert angle == pytest.approx(90.0)
+
+
+def test_median_move_counts_only_cameras_in_both_models():
+    before = {"a": np.zeros(3), "b": np.zeros(3), "c": np.zeros(3), "gone": np.zeros(3)}
+    after = {"a": np.array([0.0, 0, 0.1]), "b": np.array([3.0, 4, 0]), "c": np.array([0.0, 0.3, 0]),
+             "new": np.ones(3)}
+    assert median_move_m(before, after) == pytest.approx(0.3)  # moves 0.1, 5, 0.3
+    assert median_move_m(before, {"new": np.ones(3)}) == float("inf")
 
 
 def test_points_ply_round_trips_and_open3d_reads_it(tmp_path):
