@@ -20,7 +20,7 @@ from ofs_mission.geo.camera import Camera
 from ofs_mission.geo.footprint import compute_footprint
 from ofs_mission.reacq.config import ReacqConfig, ReacqLimits
 from ofs_mission.reacq.grouping import CaptureTask, direction_bins, principal_directions
-from ofs_mission.survey import choose_speed
+from ofs_mission.survey import CAPTURE_SPEED_MARGIN, choose_speed
 
 COMPASS = {0.0: "N", 90.0: "E", 180.0: "S", 270.0: "W"}
 SAME_DIRECTION_DEG = 20.0
@@ -163,7 +163,8 @@ def family_rows(task: CaptureTask, pos: np.ndarray, look_az: float, pitch: float
     span = (sr.max() - sr.min()) + 0.8 * chord_r
     n_ph = max(min_images, int(math.ceil(span / s_ph)) + 1)
     offsets = _row_offsets(sw, s_row, task.kind, cfg)
-    speed, reason = choose_speed(camera, s_ph, cfg.speed_m_s)
+    # as the survey: distance triggers get the speed margin, timed shots (by the clock) need none
+    speed, reason = choose_speed(camera, s_ph, cfg.speed_m_s, 0.0 if interval_mode else CAPTURE_SPEED_MARGIN)
     if interval_mode:  # DJI timed shots take whole seconds
         rounded = s_ph / math.ceil(s_ph / speed - 1e-9)
         speed, reason = (rounded, "whole_second_interval") if rounded < speed - 1e-9 else (speed, reason)

@@ -63,6 +63,15 @@ def test_interval_mode_rounds_to_whole_seconds(camera):
     assert interval == pytest.approx(round(interval))
 
 
+def test_distance_triggered_rows_keep_the_speed_margin(camera):
+    target = np.array([[0.0, 0.0, 10.0]])
+    row = family_rows(one_task(target), target, 0.0, -30.0, camera, CFG, LIMITS, interval_mode=False)[0]
+    if row["speed_reason"] == "capture_interval":  # the photo interval binds: ≥ 1.02 T_min between triggers
+        assert row["spacing_m"] / row["speed_m_s"] == pytest.approx(camera.min_capture_interval_s * 1.02)
+    else:
+        assert row["spacing_m"] / row["speed_m_s"] >= camera.min_capture_interval_s * 1.02
+
+
 def test_widest_gap_and_labels():
     assert widest_gap_deg(np.array([350.0, 10.0, 90.0])) == pytest.approx(220.0)
     assert widest_gap_deg(np.zeros(0)) is None
