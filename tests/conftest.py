@@ -17,27 +17,11 @@ def tiny_quality_model(tmp_path_factory):
     Stands in for the bundled model in pipeline tests: it has this version's feature columns, so
     ``predict_quality`` accepts it, and it is trained (40 steps), not hand-set.
     """
-    import numpy as np
+    import runpy
+    from pathlib import Path
 
-    from ofs_mission.quality.model import PredictorConfig
-    from ofs_mission.quality.model_io import current_columns
-    from ofs_mission.quality.training import TrainConfig, TrainingSet, save_checkpoint, train_predictor
-
-    cols = current_columns()
-    rng = np.random.default_rng(0)
-    n, v = 256, 6
-    desc = rng.normal(size=(n, len(cols["region"]))).astype(np.float32)
-    conf = rng.uniform(0, 1, n)
-    desc[:, cols["region"].index("conf_mean")] = conf
-    data = TrainingSet(descriptors=desc, geometry=rng.normal(size=(n, v, len(cols["geometry"]))).astype(np.float32),
-                       image=rng.normal(size=(n, v, len(cols["image"]))).astype(np.float32),
-                       valid=np.ones((n, v), bool), target=(1.0 - conf).astype(np.float32),
-                       view_target=np.full((n, v), np.nan, np.float32))
-    config = PredictorConfig(region_dim=len(cols["region"]), geometry_dim=len(cols["geometry"]),
-                             image_dim=len(cols["image"]), d_model=16, heads=2, ff_dim=32, fusion_dim=32)
-    model, scaler, _ = train_predictor(data, config, TrainConfig(steps=40, batch_size=32, seed=0))
     path = tmp_path_factory.mktemp("quality-model") / "tiny.pt"
-    save_checkpoint(path, model, scaler, card={"name": "tiny-test-model", "max_views": 8}, columns=cols)
+    runpy.run_path(str(Path(__file__).resolve().parents[1] / "examples" / "standin_quality_model.py"))["main"](path)
     return path
 
 
