@@ -41,18 +41,19 @@ def footprints(priors: Sequence[PosePriorENU], ground_z_m: float = 0.0) -> list[
     return [footprint(p, ground_z_m) for p in priors]
 
 
-def footprint_pairs(priors: Sequence[PosePriorENU], k: int = 20, min_score: float = 0.1,
-                    ground_z_m: float = 0.0, polys: Sequence[Polygon] | None = None) -> list[tuple[int, int]]:
-    """Index pairs (i < j) of images whose footprints overlap, the ``k`` best per image."""
+def scored_pairs(priors: Sequence[PosePriorENU], min_score: float = 0.1, ground_z_m: float = 0.0,
+                 polys: Sequence[Polygon] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(left, right, score) of every overlapping pair (left < right) scoring at least ``min_score``."""
     polys = list(polys) if polys is not None else footprints(priors, ground_z_m)
+    empty = (np.zeros(0, int), np.zeros(0, int), np.zeros(0))
     if len(polys) < 2:
-        return []
+        return empty
     tree = shapely.STRtree(polys)
     left, right = tree.query(polys, predicate="intersects")
     keep = left < right
     left, right = left[keep], right[keep]
     if left.size == 0:
-        return []
+        return empty
     geoms = np.array(polys, dtype=object)
     inter = shapely.area(shapely.intersection(geoms[left], geoms[right]))
     areas = shapely.area(geoms)
@@ -60,9 +61,15 @@ def footprint_pairs(priors: Sequence[PosePriorENU], k: int = 20, min_score: floa
     agree = (1.0 + np.einsum("ij,ij->i", fwd[left], fwd[right])) / 2.0
     score = inter / np.maximum(np.sqrt(areas[left] * areas[right]), 1e-9) * agree
     good = score >= min_score
-    left, right, score = left[good], right[good], score[good]
+    return left[good], right[good], score[good]
+
+
+def footprint_pairs(priors: Sequence[PosePriorENU], k: int = 20, min_score: float = 0.1,
+                    ground_z_m: float = 0.0, polys: Sequence[Polygon] | None = None) -> list[tuple[int, int]]:
+    """Index pairs (i < j) of images whose footprints overlap, the ``k`` best per image."""
+    left, right, score = scored_pairs(priors, min_score, ground_z_m, polys)
     chosen: set[tuple[int, int]] = set()
-    for image in range(len(polys)):
+    for image in range(len(priors) if polys is None else len(polys)):
         idx = np.flatnonzero((left == image) | (right == image))
         for e in idx[np.argsort(-score[idx], kind="stable")][:k]:
             chosen.add((int(left[e]), int(right[e])))

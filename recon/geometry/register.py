@@ -1,6 +1,7 @@
 """Register new captures into an existing geometry model with its poses held fixed (the paper's joint
 reconstruction step): match new images to the model's images, PnP/RANSAC on 2D–3D correspondences
-with the GNSS position prior, gate every pose against its prior, then retriangulate everything.
+with the GNSS position prior, gate every pose against its prior (a few passes, triangulating from the
+accepted new images in between), then retriangulate everything.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import pycolmap
 from ofs_mission.errors import ReconstructionError
 from ofs_mission.recon.geometry import colmap_ops as ops
 from ofs_mission.recon.geometry.options import GeometryOptions
-from ofs_mission.recon.geometry.pairs import footprint_pairs
+from ofs_mission.recon.geometry.pairs import scored_pairs
 from ofs_mission.recon.geometry.priors import PosePriorENU
 from ofs_mission.recon.geometry.report import rotation_change_deg
 
@@ -31,6 +32,7 @@ class RegisterOptions:
     gate_m: float = 6.0  # accepted centre distance from the GNSS prior (4σ at 1.5 m)
     max_rotation_change_deg: float = 10.0  # vs the gimbal attitude
     refine_rounds: int = 1  # pose-prior BA rounds on the new poses (initial poses constant)
+    register_rounds: int = 3  # PnP passes; between them, points triangulated from the accepted new images
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -68,10 +70,23 @@ def model_priors(rec: pycolmap.Reconstruction, sigma_xy_m: float, sigma_z_m: flo
     return out
 
 
-def new_old_pairs(new: Sequence[PosePriorENU], old: Sequence[PosePriorENU], k: int) -> list[tuple[str, str]]:
-    """Footprint pairs that involve at least one new image."""
+def new_old_pairs(new: Sequence[PosePriorENU], old: Sequence[PosePriorENU], k: int, k_new: int | None = None,
+                  min_score: float = 0.05) -> list[tuple[str, str]]:
+    """Each new image with its ``k`` best-overlapping model images (its 2D–3D matches for PnP) plus its
+    ``k_new`` best new neighbours (new points for retriangulation). Ranked apart: a reacquisition strip's
+    own neighbours overlap it most and would otherwise take every slot, leaving no 2D–3D matches."""
+    k_new = max(2, k // 3) if k_new is None else k_new
     everything = list(new) + list(old)
-    return [(everything[a].name, everything[b].name) for a, b in footprint_pairs(everything, k) if a < len(new)]
+    left, right, score = scored_pairs(everything, min_score)
+    n = len(new)
+    chosen: set[tuple[int, int]] = set()
+    for image in range(n):
+        touches = (left == image) | (right == image)
+        both_new = (left < n) & (right < n)
+        for edges, limit in ((touches & ~both_new, k), (touches & both_new, k_new)):
+            idx = np.flatnonzero(edges)
+            chosen.update((int(left[e]), int(right[e])) for e in idx[np.argsort(-score[idx], kind="stable")][:limit])
+    return [(everything[a].name, everything[b].name) for a, b in sorted(chosen)]
 
 
 def correspondences_2d3d(db: pycolmap.Database, rec: pycolmap.Reconstruction, image_id: int,
@@ -140,22 +155,14 @@ def _change(pose: pycolmap.Rigid3d, prior: PosePriorENU) -> tuple[float, float]:
     return float(np.linalg.norm(centre - prior.centre)), rotation_change_deg(r, prior.r_wc)
 
 
-def register_images(rec: pycolmap.Reconstruction, db_path: Path, image_root: Path, new: Sequence[PosePriorENU],
-                    options: GeometryOptions, reg_options: RegisterOptions,
-                    timings: dict[str, float]) -> tuple[pycolmap.Reconstruction, list[Registration]]:
-    """Add ``new`` images (features already in ``db_path``) to ``rec``; the model's own poses never move."""
-    old = model_priors(rec, options.gnss_sigma_m, options.height_sigma_m)
-    fixed = set(rec.reg_image_ids())
-    t = time.perf_counter()
-    ops.match_pairs(db_path, new_old_pairs(new, old, options.pair_neighbours), db_path.with_name("pairs.txt"),
-                    options)
-    timings["match"] = time.perf_counter() - t
-    t = time.perf_counter()
+def _register_pass(rec: pycolmap.Reconstruction, db_path: Path, pending: Sequence[PosePriorENU],
+                   reg_options: RegisterOptions) -> list[Registration]:
+    """PnP for each pending image against the model's current points; accepted ones join ``rec``."""
     camera = next(iter(rec.cameras.values()))
     db = pycolmap.Database.open(db_path)
     results = []
     try:
-        for prior in new:
+        for prior in pending:
             image = db.read_image_with_name(prior.name)
             if image is None:
                 raise ReconstructionError(f"{prior.name}: no features were extracted (unreadable image?)")
@@ -169,12 +176,37 @@ def register_images(rec: pycolmap.Reconstruction, db_path: Path, image_root: Pat
                                    image_id=image.image_id), result.cam_from_world)
     finally:
         db.close()
+    return results
+
+
+def register_images(rec: pycolmap.Reconstruction, db_path: Path, image_root: Path, new: Sequence[PosePriorENU],
+                    options: GeometryOptions, reg_options: RegisterOptions,
+                    timings: dict[str, float]) -> tuple[pycolmap.Reconstruction, list[Registration]]:
+    """Add ``new`` images (features already in ``db_path``) to ``rec``; the model's own poses never move."""
+    old = model_priors(rec, options.gnss_sigma_m, options.height_sigma_m)
+    fixed = set(rec.reg_image_ids())
+    t = time.perf_counter()
+    ops.match_pairs(db_path, new_old_pairs(new, old, options.pair_neighbours), db_path.with_name("pairs.txt"),
+                    options)
+    timings["match"] = time.perf_counter() - t
+    t = time.perf_counter()
+    scratch = db_path.parent / "register_scratch"
+    by_name: dict[str, Registration] = {}
+    pending = list(new)
+    for round_ in range(reg_options.register_rounds):
+        done = _register_pass(rec, db_path, pending, reg_options)
+        by_name.update({r.name: r for r in done})
+        pending = [p for p in pending if not by_name[p.name].accepted]
+        if not pending or not any(r.accepted for r in done) or round_ == reg_options.register_rounds - 1:
+            break
+        # points seen by the images accepted so far reach their strip neighbours (new–new matches)
+        rec = ops.triangulate(rec, db_path, image_root, scratch, options)
+    results = [by_name[p.name] for p in new]
     timings["pnp"] = time.perf_counter() - t
     t = time.perf_counter()
     if not any(r.accepted for r in results):
         raise ReconstructionError("none of the new images could be registered: "
                                   + "; ".join(f"{r.name}: {r.reason}" for r in results[:3]))
-    scratch = db_path.parent / "register_scratch"
     rec = ops.triangulate(rec, db_path, image_root, scratch, options)
     everything = old + list(new)
     for _ in range(reg_options.refine_rounds):

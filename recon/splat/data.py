@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -143,6 +144,52 @@ def colors_from_views(points: np.ndarray, views: list[SplatView]) -> np.ndarray:
     return out
 
 
+def _image_roots(geometry_dir: Path) -> dict[str, Path]:
+    """Model-name prefix → image directory from geometry.json (``ofs recon register`` writes ``<tag>/``)."""
+    try:
+        doc = json.loads((geometry_dir / "geometry.json").read_text(encoding="utf-8"))
+    except (FileNotFoundError, ValueError, OSError):
+        return {}
+    if not isinstance(doc, dict):
+        return {}
+    roots = doc.get("image_roots") or ({"": doc["captures"]} if doc.get("captures") else {})
+    return {str(k): Path(v).resolve() for k, v in roots.items() if isinstance(v, str) and v}
+
+
+def _prefix(directory: Path, names: list[str], cameras: dict[str, Camera], roots: dict[str, Path]) -> str:
+    """The model-name prefix of one capture directory: geometry.json's mapping, else whichever of bare
+    names and ``<directory name>/`` names the model holds (both → ambiguous, refused)."""
+    mapped = [k for k, v in roots.items() if v == directory.resolve()]
+    if len(mapped) > 1:
+        raise SplatError(f"{directory}: geometry.json maps it to several image prefixes ({', '.join(mapped)})")
+    if mapped:
+        return mapped[0]
+    tag = re.sub(r"[^A-Za-z0-9_.-]+", "_", directory.resolve().name) + "/"
+    hits = [p for p in ("", tag) if any(p + n in cameras for n in names)]
+    if len(hits) > 1:
+        raise SplatError(f"{directory}: its images match both bare names and {tag}… names in the geometry; "
+                         "which poses are its own is ambiguous (keep geometry.json's image_roots with the model)")
+    return hits[0] if hits else ""
+
+
+def _match_names(records: list[tuple[Path, list[str]]], cameras: dict[str, Camera],
+                 roots: dict[str, Path]) -> list[tuple[Path, str]]:
+    """(image path, model image name) of every capture the model holds, each model image used once."""
+    found: list[tuple[Path, str]] = []
+    owner: dict[str, Path] = {}
+    for d, names in records:
+        prefix = _prefix(d, names, cameras, roots)
+        for n in names:
+            key = prefix + n
+            if key not in cameras:
+                continue
+            if key in owner:
+                raise SplatError(f"{key}: the geometry image is claimed by both {owner[key]} and {d}")
+            owner[key] = d
+            found.append((d / n, key))
+    return found
+
+
 def load_input(geometry_dir: Path, captures_dir: Path | list[Path], resolution: tuple[int, int] | None,
                holdout_every: int = 8) -> SplatInput:
     """Views (every ``holdout_every``-th capture held out, 0 = none) and initial points for training.
@@ -155,7 +202,7 @@ def load_input(geometry_dir: Path, captures_dir: Path | list[Path], resolution: 
     dirs = [Path(d) for d in captures_dir] if isinstance(captures_dir, list | tuple) else [Path(captures_dir)]
     if not geometry_dir.is_dir():
         raise SplatError(f"{geometry_dir}: no such geometry directory")
-    files = [(d, r.file_name) for d in dirs for r in load_captures(d).records]
+    records = [(d, [r.file_name for r in load_captures(d).records]) for d in dirs]
     model = _model_dir(geometry_dir)
     colors = None
     if model is not None:
@@ -168,16 +215,18 @@ def load_input(geometry_dir: Path, captures_dir: Path | list[Path], resolution: 
         raise SplatError(f"{geometry_dir}: neither a COLMAP model (sparse/0/*.bin) nor a synthetic scene directory")
     if len(points) == 0:
         raise SplatError(f"{geometry_dir}: the geometry has no points to start from")
-    found = [(d, name) for d, name in files if name in cameras]
+    roots = _image_roots(geometry_dir)
+    found = _match_names(records, cameras, roots)
     if not found:
-        raise SplatError(f"{', '.join(map(str, dirs))}: none of the {len(files)} captures is in the geometry's images")
+        total = sum(len(names) for _, names in records)
+        raise SplatError(f"{', '.join(map(str, dirs))}: none of the {total} captures is in the geometry's images")
     size = resolution or (cameras[found[0][1]].width_px, cameras[found[0][1]].height_px)
     views = []
-    for i, (d, name) in enumerate(found):
+    for i, (path, name) in enumerate(found):
         cam = cameras[name]
         _check_resolution(cam, size)
         held = holdout_every > 0 and i % holdout_every == holdout_every - 1
-        image = _read_image(d / name, size, (cam.width_px, cam.height_px))
+        image = _read_image(path, size, (cam.width_px, cam.height_px))
         views.append(SplatView(name=name, camera=cam.scaled(*size), image=image, held_out=held))
     if colors is None:
         colors = colors_from_views(points, [v for v in views if not v.held_out] or views)
