@@ -2,8 +2,8 @@
 
 ``run_register`` names the reacquisition images ``reacq/<file>`` in the joint model, while their capture
 manifest says ``<file>``; ``splat_input`` pairs each capture directory with its name prefix so the joint
-model trains on every registered image with its own pose (``recon.splat.data.load_input`` matches bare
-file names only, which would give a reacquisition image an initial image's pose). All views train: the
+model trains on every registered image with its own pose, at the evaluation's size (``recon.splat.data.load_input``
+resolves the prefixes the same way since; this keeps the benchmark's own view set). All views train: the
 evaluation uses its own truth views. Training checkpoints in its directory, so ``train`` on a finished
 directory returns the model at once.
 """
