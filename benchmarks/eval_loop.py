@@ -13,6 +13,7 @@ all regions; targets in the true worst 20 %; median initial PSNR of the targeted
 
     python benchmarks/eval_loop.py --quick -o eval_loop_out          # one small scene, ≤ 15 min on 2 cores
     python benchmarks/eval_loop.py --presets block campus lakeside --seeds 901 902 -o eval_loop_out
+    python benchmarks/eval_loop.py --small -o eval_loop_small   # quick-size scenes of every preset × seed
 
 Resumable: every stage leaves a stamp under OUT/<scene>/; rerun the same command to continue.
 Outputs: OUT/eval_loop.json (raw numbers), OUT/eval_loop.md (tables), OUT/<scene>/figure.png.
@@ -296,6 +297,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--output", default="eval_loop_out")
     ap.add_argument("--quick", action="store_true", help="one small scene (80 m, 160x120 GS, few hundred iterations)")
+    ap.add_argument("--small", action="store_true",
+                    help="the quick mode's scene size and GS settings over every --presets x --seeds scene, "
+                         "with five-direction scans at 1, 1.5 and 2x (hours fewer than the full mode)")
     ap.add_argument("--presets", nargs="+", default=["block", "campus", "lakeside"])
     ap.add_argument("--seeds", type=int, nargs="+", default=[SEED_OFFSET + 1, SEED_OFFSET + 2])
     ap.add_argument("--model", type=Path, default=None, help="quality model (default: the bundled one)")
@@ -303,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--methods", nargs="+", default=list(ALL_METHODS), choices=ALL_METHODS,
                     help="reacquire and retrain only these (targets and plans are made for all)")
     args = ap.parse_args(argv)
-    s = world.QUICK if args.quick else world.FULL
+    s = world.QUICK if args.quick else world.SMALL if args.small else world.FULL
     if args.iterations:
         from dataclasses import replace
 
@@ -321,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
             figure.scene_figure(run, res, run.root / "figure.png")
             results.append(res)
             bar.scene_done()
-            _write(out, results, s, args.quick)
+            _write(out, results, s, "quick" if args.quick else "small" if args.small else "full")
     print("\n".join(_tables(results)))
     print(f"wrote {out / 'eval_loop.json'}, {out / 'eval_loop.md'} and a figure.png per scene")
     return 0
@@ -348,8 +352,8 @@ def _tables(results: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
-def _write(out: Path, results: list[dict[str, Any]], s: world.LoopSettings, quick: bool) -> None:
-    doc = {"schema": "ofs.eval-loop/1", "mode": "quick" if quick else "full", "settings": s.to_dict(),
+def _write(out: Path, results: list[dict[str, Any]], s: world.LoopSettings, mode: str) -> None:
+    doc = {"schema": "ofs.eval-loop/1", "mode": mode, "settings": s.to_dict(),
            "scenes": results, "mean": metrics.averaged(results)}
     atomic_write_text(out / "eval_loop.json", json.dumps(doc, indent=1, default=float) + "\n")
     atomic_write_text(out / "eval_loop.md", "\n".join(_tables(results)) + "\n")

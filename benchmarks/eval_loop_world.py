@@ -51,6 +51,7 @@ QUICK = replace(FULL, size_m=80.0, max_height_m=20.0, altitude_m=60.0, front_ove
                 capture_width_px=320, splat_size=(160, 120), iterations=200, max_gaussians=20_000,
                 max_features=1024, max_images=40, max_path_m=1500.0, max_time_s=900.0, truth_buildings=6,
                 scan_budgets=(1.0,))
+SMALL = replace(QUICK, scan_budgets=FULL.scan_budgets)  # quick-size scenes, every preset and seed
 
 
 class Stages:
