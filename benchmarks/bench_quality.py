@@ -1,19 +1,25 @@
 """Quality-prediction speed on a synthetic survey: seconds per stage of ``predict_quality``'s pipeline.
 
-Targets (issue 14): predicting 100 k regions ≤ 10 s on 2 cores; the feature extraction (association,
-image and geometry branches) for 300 views at 640×480 ≤ 60 s. The scene is a jittered ground cloud
-over a square sized for the wanted region count, seen by a seeded nadir + four-oblique grid of views
-(fx 1200 px at 80 m: about ten views per region, like the reference block's median of 11), with
-textured random images held in memory. The model has the shipped size (``PredictorConfig`` defaults,
-about 1.19 M parameters; weights seeded, untrained: speed does not depend on them). Every stage reports
-wall and CPU seconds; the machine is shared, so the CPU column (process CPU time, all threads) and
-``CPU / 2`` (what two idle cores would take if a stage used both) are the comparable numbers.
-Last run (2026-12-15, load average 8–16): 105,740 regions, 300 views, median 10 views per region, 1.03 M
-slots: regions 10.0, association 4.1, image features 13.9, geometry features 3.7, packing 2.9, model 50.5
-(bf16 autocast 34.4, ≤ 8 views 35.1), write 9.5 CPU-s; total 94.6 CPU-s. Feature extraction 21.7 CPU-s
-(target ≤ 60 s met); 100 k regions ≤ 10 s not met — the paper-size model alone needs ≈ 25 s on 2 cores.
+Targets (issue 14): predicting 100 k regions ≤ 10 s on 2 cores — here "predicting" is what follows the
+feature extraction: packing (region descriptors + padded view slots), the model forward and writing the
+four output files; the whole pipeline (regions, association, features too) is reported beside it — and
+the feature extraction (association, image and geometry branches) for 300 views at 640×480 ≤ 60 s. The
+scene is a jittered ground cloud over a square sized for the wanted region count, seen by a seeded nadir
++ four-oblique grid of views (fx 1200 px at 80 m: about ten views per region, like the reference block's
+median of 11), with textured random images held in memory. The model has the shipped size
+(``PredictorConfig`` defaults, about 1.19 M parameters; weights seeded, untrained: speed does not depend
+on them). Every stage reports wall and CPU seconds; the machine is shared, so the CPU column (process CPU
+time, all threads) is the comparable number, and the idle two-core estimate of "predicting" is packing +
+model / 2 + write (the model runs on two workers, the rest on one). ``--reference`` also times the
+``nn.Module`` forward the code used before (same buckets, two OpenMP threads) and prints the largest
+difference of the raw outputs.
+Last run (2026-12-15, load average 14–17, ``--reference``): 105,740 regions, 300 views, median 10 views per
+region, 1.03 M slots: regions 10.3, association 3.9, image features 12.5, geometry features 4.4, packing
+2.3, model 21.0 (20.5 µs per slot; bf16 autocast 12.8, ≤ 8 views 14.4; nn.Module reference 44.6, 2.13×,
+max |Δ| 7e-7), write 1.7 CPU-s; predicting 25.1 CPU-s, idle two-core estimate 14.6 s (≤ 10 s not met);
+whole pipeline 56.2 CPU-s. Feature extraction 20.8 CPU-s (target ≤ 60 s met).
 
-    .venv/bin/python benchmarks/bench_quality.py [--regions 100000] [--views 300] [--quick]
+    .venv/bin/python benchmarks/bench_quality.py [--regions 100000] [--views 300] [--quick] [--reference]
 """
 
 from __future__ import annotations
@@ -85,11 +91,37 @@ class Clock:
         self._wall, self._cpu = wall, cpu
 
 
-def run(n_regions: int, n_views: int, seed: int) -> None:
+def reference_scores(loaded: Any, samples: Any, batch_slots: int = 16384) -> np.ndarray:
+    """Raw ê_r by the code path before the speed work: ``QualityPredictor.forward`` (``nn.TransformerEncoderLayer``)
+    per view-count bucket, padded arrays sliced per batch, two OpenMP threads."""
+    import torch
+
+    p, counts = samples.packed, samples.packed.valid.sum(1)
+    out = np.full(len(counts), 1.0)
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    s = loaded.scaler
+    try:
+        with torch.inference_mode():
+            for width in np.unique(counts[counts > 0]):
+                idx = np.flatnonzero(counts == width)
+                step = max(1, batch_slots // int(width))
+                for lo in range(0, len(idx), step):
+                    part = idx[lo:lo + step]
+                    res = loaded.model(s.apply("descriptors", samples.descriptors[part]),
+                                       s.apply("geometry", p.geometry[part, :width]),
+                                       s.apply("image", p.image[part, :width]), torch.from_numpy(p.valid[part, :width]))
+                    out[part] = res.region.numpy()
+    finally:
+        torch.set_num_threads(before)
+    return out
+
+
+def run(n_regions: int, n_views: int, seed: int, reference: bool) -> None:
     import torch
 
     from ofs_mission.quality.model import PredictorConfig, QualityPredictor
-    from ofs_mission.quality.model_io import current_columns, load_model, predict_regions, score_arrays
+    from ofs_mission.quality.model_io import current_columns, load_model, raw_scores, score_arrays
     from ofs_mission.quality.predict import write_outputs
     from ofs_mission.quality.scene_build import PointCloud, build_scene
     from ofs_mission.quality.training import Standardiser, save_checkpoint
@@ -115,32 +147,45 @@ def run(n_regions: int, n_views: int, seed: int) -> None:
         built = build_scene(cloud, views, lambda j: images[j % len(images)])
         clock.rows += [(k, v, built.cpu_timings[k]) for k, v in built.timings.items()]
         clock.lap("(build_scene total)")
-        errors = predict_regions(loaded, built.samples)
+        p, d = built.samples.packed, built.samples.descriptors
+        raw = raw_scores(loaded, d, p.geometry, p.image, p.valid)
+        errors = np.clip(raw, 0.0, 1.0)
         clock.lap("model")
-        predict_regions(loaded, built.samples, precision="bf16")
-        clock.lap("(model, bf16 autocast)")
-        p = built.samples.packed
-        score_arrays(loaded, built.samples.descriptors, p.geometry[:, :8], p.image[:, :8], p.valid[:, :8])
-        clock.lap("(model, ≤ 8 views)")
         write_outputs(Path(tmp) / "out", built.regions, errors, built.samples.association.view_counts(),
                       {"lat_deg": 47.0, "lon_deg": 8.0, "alt_m": 400.0}, 24, loaded)
         clock.lap("write")
+        score_arrays(loaded, d, p.geometry, p.image, p.valid, precision="bf16")
+        clock.lap("(model, bf16 autocast)")
+        score_arrays(loaded, d, p.geometry[:, :8], p.image[:, :8], p.valid[:, :8])
+        clock.lap("(model, ≤ 8 views)")
+        diff = None
+        if reference:
+            diff = float(np.abs(reference_scores(loaded, built.samples) - raw).max())
+            clock.lap("(model, nn.Module ref.)")
     counts = built.samples.association.view_counts()
-    slots = int(built.samples.packed.valid.sum())
+    slots = int(p.valid.sum())
     print(f"{len(built.regions)} regions, {len(views)} views 640x480, {len(built.samples.association)} observations, "
-          f"median {np.median(counts):.0f} views/region, {slots} model view slots; torch threads 2")
-    print(f"{'stage':<24}{'wall s':>9}{'CPU s':>9}{'CPU/2 s':>9}")
+          f"median {np.median(counts):.0f} views/region, {slots} model view slots; 2 model workers")
+    print(f"{'stage':<26}{'wall s':>9}{'CPU s':>9}{'CPU/2 s':>9}")
     for stage, wall, cpu in clock.rows:
-        print(f"{stage:<24}{wall:>9.2f}{cpu:>9.2f}{cpu / 2:>9.2f}")
-    feats = [r for r in clock.rows if r[0] in ("association", "image features", "geometry features")]
-    total = [r for r in clock.rows if r[0] in ("load model", "(build_scene total)", "model", "write")]
-    total_bf16 = [r for r in clock.rows if r[0] in ("load model", "(build_scene total)", "(model, bf16 autocast)",
-                                                      "write")]
-    print(f"{'feature extraction':<24}{sum(r[1] for r in feats):>9.2f}")
-    print(f"{'predict total':<24}{sum(r[1] for r in total):>9.2f}{sum(r[2] for r in total):>9.2f}"
+        print(f"{stage:<26}{wall:>9.2f}{cpu:>9.2f}{cpu / 2:>9.2f}")
+    row = {r[0]: r for r in clock.rows}
+    feats = [row[k] for k in ("association", "image features", "geometry features")]
+    print(f"{'feature extraction':<26}{sum(r[1] for r in feats):>9.2f}{sum(r[2] for r in feats):>9.2f}")
+    predicting = [row[k] for k in ("packing", "model", "write")]
+    # two idle cores: the model stage runs on both (CPU / 2), packing and writing on one (CPU)
+    idle = row["packing"][2] + row["model"][2] / 2 + row["write"][2]
+    print(f"{'predicting (target ≤ 10 s)':<26}{sum(r[1] for r in predicting):>9.2f}"
+          f"{sum(r[2] for r in predicting):>9.2f}   idle 2-core estimate {idle:.2f} s "
+          "(packing + model / 2 + write)")
+    total = [row[k] for k in ("load model", "(build_scene total)", "model", "write")]
+    print(f"{'whole pipeline':<26}{sum(r[1] for r in total):>9.2f}{sum(r[2] for r in total):>9.2f}"
           f"{sum(r[2] for r in total) / 2:>9.2f}")
-    print(f"{'predict total (bf16)':<24}{sum(r[1] for r in total_bf16):>9.2f}{sum(r[2] for r in total_bf16):>9.2f}"
-          f"{sum(r[2] for r in total_bf16) / 2:>9.2f}")
+    print(f"model: {row['model'][2] / slots * 1e6:.1f} µs CPU per view slot")
+    if diff is not None:
+        ref = row["(model, nn.Module ref.)"][2]
+        print(f"nn.Module reference: {ref:.2f} CPU s ({ref / row['model'][2]:.2f}× the model stage), "
+              f"max |Δ raw ê| {diff:.2e} (raw outputs span {np.ptp(raw[counts > 0]):.2f})")
 
 
 def main() -> None:
@@ -149,10 +194,11 @@ def main() -> None:
     ap.add_argument("--views", type=int, default=300)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="10 k regions, 60 views")
+    ap.add_argument("--reference", action="store_true", help="also time the nn.Module forward (the code before)")
     args = ap.parse_args()
     if args.quick:
         args.regions, args.views = 10_000, 60
-    run(args.regions, args.views, args.seed)
+    run(args.regions, args.views, args.seed, args.reference)
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ outputs                   ``ofs.targets/1`` for the reacquisition planner, error
 run_inputs / scene_build  a pipeline run's geometry, images and error maps → one scene's samples, per stage
 dataset_build / dataset_dir   Base + Sparse samples of run directories, the ``ofs.quality-dataset/1`` folder
 fit / model_io / eval_run   ``ofs quality train``, model files and batched inference, ``ofs quality eval``
+inference                 the predictor's eval forward as flat matrix products on unpadded batches (same weights)
 predict                   ``predict_quality``: geometry + captures → regions, targets.json, PLY, map
 kernels / culling         numba summed-area tables and z-buffer, frustum culling by grid cell
 """

@@ -24,9 +24,10 @@ def region_descriptors(regions: RegionSet, assoc: Association, geometry: np.ndar
     c = regions.centres()
     extent = max(float(np.ptp(c, axis=0).max()) if len(c) else 1.0, 1.0)
     pos = (c - c.mean(0)) / extent if len(c) else c
-    shape = np.array([r.shape_features() for r in regions.regions]).reshape(-1, 3)
-    stats = np.array([[np.log10(r.radius_m), np.log10(r.point_count), r.confidence.mean, r.confidence.min,
-                       r.confidence.std] for r in regions.regions]).reshape(-1, 5)
+    shape = _shape_features(np.array([r.eigenvalues_m2 for r in regions.regions], float).reshape(-1, 3))
+    raw = np.array([(r.radius_m, r.point_count, r.confidence.mean, r.confidence.min, r.confidence.std)
+                    for r in regions.regions], float).reshape(-1, 5)
+    stats = np.column_stack([np.log10(raw[:, :2]), raw[:, 2:]])
     n = len(regions)
     counts = assoc.view_counts()
     inc = geometry[:, GEOMETRY_COLUMNS.index("incidence_deg")]
@@ -48,6 +49,15 @@ def region_descriptors(regions: RegionSet, assoc: Association, geometry: np.ndar
     return np.column_stack([pos, regions.normals(), shape, stats, obs]).astype(np.float32)
 
 
+def _shape_features(eig: np.ndarray) -> np.ndarray:
+    """``Region.shape_features`` of (N, 3) eigenvalues at once: (linearity, planarity, scattering)."""
+    lam = np.maximum(eig, 0.0)
+    l1 = lam[:, :1]
+    ok = ~(l1 <= 0)  # as the scalar version: NaN eigenvalues give NaN, not zeros
+    ratios = np.column_stack([lam[:, 0] - lam[:, 1], lam[:, 1] - lam[:, 2], lam[:, 2]]) / np.where(ok, l1, 1.0)
+    return np.where(ok, ratios, 0.0)
+
+
 @dataclass(frozen=True)
 class PackedViews:
     """(N, V, F) arrays per branch, the (N, V) valid mask and the observation row of each slot (−1: padding)."""
@@ -67,13 +77,14 @@ def pack_views(assoc: Association, geometry: np.ndarray, image: np.ndarray, max_
     starts = np.searchsorted(region, np.arange(n))
     slot = np.arange(len(order)) - starts[region]
     keep = slot < max_views
-    rows[region[keep], slot[keep]] = order[keep]
-    valid = rows >= 0
-    return PackedViews(_gather(geometry, rows, valid), _gather(image, rows, valid), valid, rows)
+    flat, src = region[keep] * max_views + slot[keep], order[keep]
+    rows.reshape(-1)[flat] = src
+    return PackedViews(_gather(features=geometry, flat=flat, src=src, shape=rows.shape),
+                       _gather(features=image, flat=flat, src=src, shape=rows.shape), rows >= 0, rows)
 
 
-def _gather(features: np.ndarray, rows: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """(N, V, F) features of the slots' rows, zeros in padding slots."""
-    out = np.zeros((*rows.shape, features.shape[1]), np.float32)
-    out[valid] = features[rows[valid]]
-    return out
+def _gather(*, features: np.ndarray, flat: np.ndarray, src: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """(N, V, F) float32 features: observation row ``src[k]`` in flat slot ``flat[k]``, zeros in padding slots."""
+    out = np.zeros((shape[0] * shape[1], features.shape[1]), np.float32)
+    out[flat] = features[src]  # integer indices: ~10× faster than a boolean-mask assignment
+    return out.reshape(*shape, features.shape[1])

@@ -1,9 +1,10 @@
 """A trained model file as prediction uses it: weights, input scaler, target normalisation, the feature
 column names it was trained on (a file trained on other columns is refused), and fast batched inference.
 
-Inference groups regions by their number of valid views and runs each group padded only to its own
-width, under ``torch.inference_mode`` with a fixed number of threads (default 2): the transformer's cost
-is per view slot, so padding every region to ``max_views`` would multiply it by the mean padding.
+Inference groups regions by their number of valid views, so no batch holds a padding slot (the
+transformer's cost is per view slot), and runs the batches through ``inference.FlatPredictor`` (the same
+weights and operations as ``QualityPredictor`` in eval mode, written as large flat matrix products) under
+``torch.inference_mode`` on a fixed number of worker threads (default 2), one intra-op thread each.
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ def load_model(path: Path) -> LoadedModel:
                        max_views=int(card.get("max_views", DEFAULT_MAX_VIEWS)))
 
 
-def predict_regions(model: LoadedModel, samples: SceneSamples, threads: int = 2, batch_slots: int = 16384,
+def predict_regions(model: LoadedModel, samples: SceneSamples, threads: int = 2, batch_slots: int = 4096,
                     precision: str = "fp32") -> np.ndarray:
     """ê_r in [0, 1] for every region of ``samples`` (``UNOBSERVED_ERROR`` for regions without a valid view)."""
     p = samples.packed
@@ -68,44 +69,89 @@ def predict_regions(model: LoadedModel, samples: SceneSamples, threads: int = 2,
 
 
 def score_arrays(model: LoadedModel, descriptors: np.ndarray, geometry: np.ndarray, image: np.ndarray,
-                 valid: np.ndarray, threads: int = 2, batch_slots: int = 16384, precision: str = "fp32"
+                 valid: np.ndarray, threads: int = 2, batch_slots: int = 4096, precision: str = "fp32"
                  ) -> np.ndarray:
-    """ê_r of packed arrays, bucketed by view count; regions without a valid view get ``UNOBSERVED_ERROR``.
+    """ê_r in [0, 1] of packed arrays (``raw_scores``, clipped); ``UNOBSERVED_ERROR`` for regions without a view."""
+    return np.clip(raw_scores(model, descriptors, geometry, image, valid, threads, batch_slots, precision), 0.0, 1.0)
 
-    ``precision="bf16"`` runs the matrix products under bfloat16 autocast (about 2× faster on CPUs with
-    native bf16, outputs within ~1e-3; not the default, so results do not depend on the CPU)."""
+
+def raw_scores(model: LoadedModel, descriptors: np.ndarray, geometry: np.ndarray, image: np.ndarray,
+               valid: np.ndarray, threads: int = 2, batch_slots: int = 4096, precision: str = "fp32") -> np.ndarray:
+    """The model's output per region, unclipped, bucketed by view count (``UNOBSERVED_ERROR`` without a view).
+
+    Regions with the same number of valid views share batches of about ``batch_slots`` view slots, so no
+    slot is padding; ``threads`` workers (one intra-op thread each, no fork-join between the small
+    operations) take the batches. ``precision="bf16"`` runs the matrix products under bfloat16 autocast
+    (outputs within ~1e-3; not the default, so results do not depend on the CPU)."""
+    import torch
+
+    from ofs_mission.quality.inference import FlatPredictor
+
+    if precision not in ("fp32", "bf16"):
+        raise QualityError(f"precision must be fp32 or bf16, got {precision!r}")
+    valid = np.asarray(valid, bool)
+    counts = valid.sum(1)
+    out = np.full(len(counts), UNOBSERVED_ERROR, np.float64)
+    slots = _valid_first(valid, counts)  # (N, V) slot order with each region's valid slots first
+    flat = FlatPredictor(model.model)
+    jobs = [part for width in np.unique(counts[counts > 0])
+            for part in _batches(np.flatnonzero(counts == width), int(width), batch_slots)]
+
+    def run(part: np.ndarray) -> None:
+        width = int(counts[part[0]])
+        cols = slots[part, :width] if slots is not None else slice(0, width)
+        rows = part[:, None] if slots is not None else part
+        s = model.scaler
+        with torch.inference_mode(), _autocast(precision):
+            res = flat(s.apply("descriptors", descriptors[part]), s.apply("geometry", geometry[rows, cols]),
+                       s.apply("image", image[rows, cols]))
+        out[part] = res.float().numpy()
+
+    jobs.sort(key=lambda part: -len(part) * int(counts[part[0]]))  # most slots first: workers finish together
+    _run_parallel(run, jobs, max(1, threads))
+    return out
+
+
+def _valid_first(valid: np.ndarray, counts: np.ndarray) -> np.ndarray | None:
+    """None when every region's valid slots already come first (as ``pack_views`` fills them), else the order."""
+    if valid.size == 0 or np.array_equal(valid, np.arange(valid.shape[1])[None, :] < counts[:, None]):
+        return None
+    return np.argsort(~valid, axis=1, kind="stable")
+
+
+def _batches(idx: np.ndarray, width: int, batch_slots: int) -> list[np.ndarray]:
+    """``idx`` split into near-equal batches of at most ``batch_slots // width`` regions."""
+    n = max(1, -(-len(idx) * width // max(batch_slots, 1)))
+    return [part for part in np.array_split(idx, n) if len(part)]
+
+
+def _autocast(precision: str) -> Any:
     import contextlib
 
     import torch
 
-    if precision not in ("fp32", "bf16"):
-        raise QualityError(f"precision must be fp32 or bf16, got {precision!r}")
-    cast = torch.autocast("cpu", dtype=torch.bfloat16) if precision == "bf16" else contextlib.nullcontext()
-
-    counts = valid.sum(1)
-    out = np.full(len(counts), UNOBSERVED_ERROR, np.float64)
-    before = torch.get_num_threads()
-    torch.set_num_threads(max(1, threads))
-    try:
-        with torch.inference_mode(), cast:
-            for width in np.unique(counts[counts > 0]):
-                idx = np.flatnonzero(counts == width)
-                # a region's valid slots come first (pack_views fills from slot 0), so [:width] holds them all
-                step = max(1, batch_slots // int(width))
-                for lo in range(0, len(idx), step):
-                    part = idx[lo:lo + step]
-                    out[part] = _forward(model, descriptors[part], geometry[part, :width], image[part, :width],
-                                         valid[part, :width])
-    finally:
-        torch.set_num_threads(before)
-    return np.clip(out, 0.0, 1.0)
+    return torch.autocast("cpu", dtype=torch.bfloat16) if precision == "bf16" else contextlib.nullcontext()
 
 
-def _forward(m: LoadedModel, descriptors: np.ndarray, geometry: np.ndarray, image: np.ndarray,
-             valid: np.ndarray) -> np.ndarray:
+def _run_parallel(fn: Any, jobs: list[np.ndarray], threads: int) -> None:
+    """Run ``fn`` on every job with ``threads`` worker threads of one torch intra-op thread each."""
     import torch
 
-    s = m.scaler
-    res = m.model(s.apply("descriptors", descriptors), s.apply("geometry", geometry), s.apply("image", image),
-                  torch.from_numpy(np.ascontiguousarray(valid, bool)))
-    return res.region.float().numpy().astype(np.float64)
+    if threads == 1 or len(jobs) < 2:
+        before = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            for job in jobs:
+                fn(job)
+        finally:
+            torch.set_num_threads(before)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    before = torch.get_num_threads()
+    try:
+        with ThreadPoolExecutor(threads, initializer=torch.set_num_threads, initargs=(1,)) as pool:
+            for f in [pool.submit(fn, job) for job in jobs]:
+                f.result()
+    finally:
+        torch.set_num_threads(before)  # the workers' setting is also the default of new threads

@@ -12,15 +12,15 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ofs_mission.fileio import atomic_write_text, staged_directory, strict_json_dumps
-from ofs_mission.quality import outputs, regions_io
+from ofs_mission.fileio import atomic_write_bytes, staged_directory
+from ofs_mission.quality import outputs
 from ofs_mission.quality.errors import QualityError
 from ofs_mission.quality.model_io import LoadedModel, load_model, predict_regions
 from ofs_mission.quality.regions import RegionSet
@@ -85,16 +85,15 @@ def write_outputs(out_dir: Path, regions: RegionSet, errors: np.ndarray, view_co
     order = np.argsort(-errors, kind="stable")
     rank = np.empty(len(errors), int)
     rank[order] = np.arange(len(errors))
-    tagged = RegionSet(tuple(replace(r, extra={**r.extra, "predicted_error": float(e), "views": int(c),
-                                               "rank": int(k)})
-                             for r, e, c, k in zip(regions.regions, errors, view_counts, rank, strict=True)))
     info = {"model": model.card.get("name", model.path.name), "n_targets": int(n_targets)}
-    with staged_directory(out_dir, last=(OUTPUT_NAMES["targets"],)) as stage:
-        regions_io.save_regions(tagged, stage / OUTPUT_NAMES["regions_json"], quality=info)
+    with staged_directory(out_dir, last=(OUTPUT_NAMES["targets"],)) as stage, outputs.no_gc():
+        doc = outputs.regions_document(regions, errors, view_counts, rank, quality=info)
+        atomic_write_bytes(stage / OUTPUT_NAMES["regions_json"], outputs.json_bytes(doc))
+        del doc
         outputs.write_error_ply(stage / OUTPUT_NAMES["regions_ply"], regions, errors)
         outputs.write_error_map(stage / OUTPUT_NAMES["map_png"], regions, errors,
                                 title=f"predicted regional error ({len(errors)} regions)")
         doc = outputs.targets_document(regions, errors, origin)
         doc["quality"] = info
-        atomic_write_text(stage / OUTPUT_NAMES["targets"], strict_json_dumps(doc, indent=1) + "\n")
+        atomic_write_bytes(stage / OUTPUT_NAMES["targets"], outputs.json_bytes(doc))
     return {k: out_dir / v for k, v in OUTPUT_NAMES.items()}

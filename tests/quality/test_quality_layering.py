@@ -19,9 +19,10 @@ def test_quality_imports_only_lower_layers():
 
 
 def test_planning_free_modules_do_not_import_torch_at_top_level():
-    """Only the model, its loss and training need torch; regions, features, labels and metrics stay numpy."""
+    """Only the model (and its flat inference forward), its loss and training need torch; regions, features,
+    labels and metrics stay numpy."""
     for path in (ROOT / "quality").glob("*.py"):
-        if path.name in {"model.py", "loss.py", "training.py"}:
+        if path.name in {"model.py", "inference.py", "loss.py", "training.py"}:
             continue
         tree = ast.parse(path.read_text())
         top = [a.name for n in tree.body if isinstance(n, ast.Import) for a in n.names]
