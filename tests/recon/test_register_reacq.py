@@ -2,7 +2,9 @@
 ``ofs assess``'s mission (30 m standoff obliques at the worst regions), rendered and registered.
 
 Before the per-image model pairing and the PnP rounds, 5 of these 55 images registered (0 2D–3D matches
-for most); now 14–24 (the assessed mission varies a little between runs). Accepted poses are scored against the renderer's truth."""
+for most); with them 14–24 (the assessed mission varies a little between runs); with the prior-guided
+2D–3D matching 47 of 55 and 48 of 60 in two runs (the image-pair route alone: 14 of the same 55).
+Accepted poses are scored against the renderer's truth."""
 
 from __future__ import annotations
 
@@ -43,8 +45,8 @@ def test_most_reacquisition_images_register_and_the_survey_stays_fixed(joint):
     reg = doc["registration"]
     total = len(json.loads((new / "captures.json").read_text())["records"])
     assert reg["accepted"] + reg["rejected"] == total >= 40
-    # 14–24 of 55 over 7 runs (the assessed mission varies a little run to run); the old code: 5
-    assert reg["accepted"] >= 10
+    # 47/55 and 48/60 in two runs (the assessed mission varies a little run to run); image pairs alone: 14–24
+    assert reg["accepted"] >= 0.6 * total
     assert reg["initial_pose_max_change"] < 1e-9  # < 1 mm: the survey's poses never move
     accepted = [r for r in reg["new_images"] if r["accepted"]]
     assert max(r["centre_change_m"] for r in accepted) <= 6.0  # the GNSS gate holds for every one
@@ -59,5 +61,5 @@ def test_accepted_poses_match_the_renderer_truth(joint):
     offset = np.median([old[n] - old_truth[n] for n in old], axis=0)  # truth frame → model frame
     err = np.array([np.linalg.norm(im.projection_center() - offset - new_truth[im.name.split("/", 1)[1]])
                     for im in rec.images.values() if "/" in im.name])
-    assert len(err) >= 10
-    assert np.median(err) < 1.5 and err.max() < 3.0  # measured 1.01 m / 1.76 m (GNSS σ 1.5 m)
+    assert len(err) >= 0.6 * len(new_truth)
+    assert np.median(err) < 1.5 and err.max() < 3.0  # measured 1.00 / 1.50 m and 0.96 / 1.44 m (GNSS σ 1.5 m)

@@ -108,7 +108,8 @@ def test_reacquisition_frames_are_uploaded_and_registered(loop):
     assert loop_report["delivered"] == loop_report["reacq_images"]
     assert [j["params"] for j in jobs] == [{"sortie": 1}]  # started by the service when the last frame came in
     reg = loop_report["registration"]
-    assert reg.get("accepted", 0) >= 1, reg
+    # most frames register: 56 of 60 measured (prior-guided 2D–3D matching; by image pairs alone 25 of 59)
+    assert reg.get("accepted", 0) >= 0.6 * loop_report["reacq_images"], reg
     assert reg["accepted"] + reg["rejected"] == loop_report["reacq_images"]
     assert reg["initial_pose_max_change"] < 1e-9  # the assessed model's poses never move
 
