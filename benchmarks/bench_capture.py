@@ -9,11 +9,15 @@ process has rendered nothing yet). ``CPU ms/img`` is process + worker CPU time p
 so wall-clock img/s swings with the load; compare rows of one run). ``--compare DIR`` runs every
 row also against another checkout (``DIR/ofs_mission`` importable, e.g. ``git archive HEAD``
 unpacked with the package-dir layout rebuilt), alternating, and prints the ratios.
-Last runs (2 cores, load average 10–18 from other jobs, so wall-clock rates mean little; aperiodic
-materials vs HEAD's tiles, 60–120 images): 640×480 shadows, 1 worker 98–110 vs 81–96 CPU ms/img
-(the procedural noise costs +13–26 %), 2 workers 105–122 vs 98–124 CPU ms/img (workers forked
-instead of spawned save ~0.85 CPU-s per run); 2-core CPU bound 19–20.5 img/s. Wall clock in the
-last run: 2 workers 4.2 img/s vs 1 worker 2.3 (HEAD: 3.1 vs 4.3).
+Last runs (2 cores, load average 14–20 from other jobs, so wall-clock rates mean little; 60 images,
+``--quick --compare`` against the previous commit 3fd1611, two runs alternating): 1 worker 101–102 vs
+109–110 CPU ms/img (0.93×), 2 workers 104–105 vs 116–118 (0.88–0.90×), i.e. 2-core CPU bound 19.1–19.8
+img/s vs 17.0–18.3; wall clock 1.11–1.21× the previous commit's, 2 workers 3.5–3.8 img/s vs 1 worker
+2.5–3.1. Where it went: the noise evaluates its live octaves block-wise in a SIMD loop and the shading
+kernels skip Python's zero-division checks (noise + shading 0.79–0.84× in an alternating A/B of the
+kernels alone), open3d loads without its plotly/dash viewer (−0.4 CPU-s per process start) and numba's
+first-call registries load before the workers fork (−0.3 CPU-s per worker). open3d's casts are ~55 % of
+a single-threaded render's CPU (primary 33 ms, shadow 15 ms, mirror rays ~5 ms per 640×480 image).
 
     .venv/bin/python benchmarks/bench_capture.py [--images 60] [--quick] [--compare DIR]
 """

@@ -54,7 +54,7 @@ class CaptureOptions:
     seed: int = 0
     start_time_s: float = DEFAULT_START_S
     threads: int = 0
-    workers: int = 1  # >1: spawned render processes (callers need an ``if __name__ == "__main__"`` guard)
+    workers: int = 1  # >1: forked render processes (spawned once this process rendered: callers need a main guard)
 
 
 @dataclass(frozen=True)
@@ -137,18 +137,20 @@ def pool_context() -> Any:
     whose Embree/TBB or numba threads are running could deadlock the children, so then it spawns."""
     import multiprocessing as mp
 
-    from ofs_mission.sitl.render.raycast import scenes_created
+    from ofs_mission.sitl.render.raycast import import_open3d, scenes_created
 
     parallel = sys.modules.get("numba.np.ufunc.parallel")
     busy = scenes_created() > 0 or bool(parallel is not None and getattr(parallel, "_is_initialized", False))
     if busy or "fork" not in mp.get_all_start_methods():
         return mp.get_context("spawn")
-    import open3d  # noqa: F401  (imported once here, inherited by every worker)
+    import_open3d()  # imported once here, inherited by every worker
 
     try:
-        import ofs_mission.sitl.render.kernels  # noqa: F401
+        from ofs_mission.sitl.render import kernels
     except ImportError:
         pass
+    else:  # numba's first call anywhere loads its typing registries (and scipy.linalg), ~0.3 CPU-s per
+        kernels.encode_normals(np.zeros((1, 3), np.float32))  # process: pay it once; serial, no threads
     return mp.get_context("fork")
 
 

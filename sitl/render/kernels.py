@@ -5,7 +5,7 @@ They compute what the numpy reference in ``raycast.py`` computes (tests compare 
 shadow rays (parked far away where no shadow test is needed, so the whole batch goes to open3d
 without a gather) and the specular mask, ``mirror_rays`` builds the one-bounce rays of glass and
 water, ``finish`` does the mip-mapped texture lookup times the aperiodic modulation of ``noise.py``
-(hashed value noise, cell tones, hue, tint), sun/sky/bounce lighting, the Fresnel mix with
+(octave sums from ``noise_kernels.octave_sums``) and the tint, sun/sky/bounce lighting, the Fresnel mix with
 the mirrored radiance (or the sky) and a sun glint, and the sky colour for misses; ``truth_maps``
 fills depth, normals and material ids. One pass over the pixels instead of ~60 numpy temporaries,
 and no BLAS call (OpenBLAS's idle threads spin and would steal the second core from open3d).
@@ -22,6 +22,8 @@ import numpy as np
 os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # open3d brings an old TBB
 
 from numba import njit, prange, set_num_threads  # noqa: E402
+
+from ofs_mission.sitl.render.noise_kernels import factors  # noqa: E402
 
 
 def set_threads(count: int) -> None:
@@ -59,7 +61,7 @@ def primary_rays(rc: np.ndarray, r_cw: np.ndarray, origin: np.ndarray, out: np.n
             out[i, 3 + j] = rc[i, 0] * r_cw[j, 0] + rc[i, 1] * r_cw[j, 1] + rc[i, 2] * r_cw[j, 2]
 
 
-@njit(cache=True, parallel=True, fastmath=True)
+@njit(cache=True, parallel=True, fastmath=True, error_model="numpy")
 def prepare(t: np.ndarray, tri: np.ndarray, rays: np.ndarray, attr: np.ndarray, sun: np.ndarray,
             normals: np.ndarray, cos_v: np.ndarray, cos_s: np.ndarray, shadow: np.ndarray,
             specular: np.ndarray) -> None:
@@ -92,7 +94,7 @@ def prepare(t: np.ndarray, tri: np.ndarray, rays: np.ndarray, attr: np.ndarray, 
             _park(shadow, i, sun)
 
 
-@njit(cache=True, parallel=True, fastmath=True)
+@njit(cache=True, parallel=True, fastmath=True, error_model="numpy")
 def mirror_rays(index: np.ndarray, t: np.ndarray, rays: np.ndarray, normals: np.ndarray) -> np.ndarray:
     """(M, 6) one-bounce rays of the pixels in ``index``: from just off the surface, mirrored about the normal."""
     out = np.empty((index.shape[0], 6), np.float32)
@@ -131,75 +133,16 @@ def truth_maps(t: np.ndarray, tri: np.ndarray, rc: np.ndarray, tri_normals: np.n
             normal[i, j] = tri_normals[k, j]
 
 
-_CELL_SEED, _HUE_SEED, _HUE_M, _VALUE_STD = 1009, 2017, 9.0, 0.428  # as in noise.py (a test checks)
-
-
-_A, _B, _C, _M = 374761393, 668265263, 1442695041, 0xFFFFFFFF  # the hash of noise.lattice
-
-
-@njit(cache=True, inline="always")
-def _finalise(h: int) -> float:
-    h &= _M
-    h = ((h ^ (h >> 13)) * 1274126177) & _M
-    h = h ^ (h >> 16)
-    return h * (2.0 / 4294967295.0) - 1.0
-
-
-@njit(cache=True, inline="always")
-def _lattice(ix: int, iy: int, seed: int) -> float:
-    return _finalise(ix * _A + iy * _B + seed * _C)
-
-
-@njit(cache=True, inline="always")
-def _value(x: float, y: float, seed: int) -> float:
-    fx, fy = math.floor(x), math.floor(y)
-    base = int(fx) * _A + int(fy) * _B + seed * _C  # the four corners share the linear part of the hash
-    tx, ty = x - fx, y - fy
-    sx, sy = tx * tx * (3.0 - 2.0 * tx), ty * ty * (3.0 - 2.0 * ty)
-    a, b = _finalise(base), _finalise(base + _A)
-    c, d = _finalise(base + _B), _finalise(base + _A + _B)
-    top = a + sx * (b - a)
-    return top + sy * (c + sx * (d - c) - top)
-
-
-@njit(cache=True, inline="always")
-def _modulation(u: float, v: float, tile_m: float, footprint: float, mat: int, table: np.ndarray,
-                octaves: np.ndarray) -> tuple[float, float, float]:
-    """The (r, g, b) albedo factors of ``noise.modulation`` for one hit."""
-    um, vm = u * tile_m, v * tile_m
-    inv_fp = 1.0 / max(footprint, 1e-6)
-    amp, fine, gain, inv_fine = table[mat, 0], table[mat, 1], table[mat, 2], table[mat, 7]
-    g, w = 0.0, 1.0
-    if amp > 0:
-        for k in range(octaves.shape[0]):
-            fade = min(max((fine * octaves[k, 0] * inv_fp - 2.0) * 0.5, 0.0), 1.0)
-            if fade > 0:  # octaves finer than the pixel are skipped, not computed and zeroed
-                c, s, off, inv = octaves[k, 1], octaves[k, 2], octaves[k, 3], inv_fine * octaves[k, 4]
-                g += w * fade * _value((c * um - s * vm) * inv + off, (s * um + c * vm) * inv + off, mat * 16 + k)
-            w *= gain
-    f = math.exp(amp * g)
-    cell_amp = table[mat, 6]
-    if cell_amp > 0:
-        cu, cv = table[mat, 4], table[mat, 5]
-        size = min(tile_m / cu, tile_m / cv)
-        fade = min(max((size * inv_fp - 1.0) * 0.5, 0.0), 1.0)
-        f *= 1.0 + cell_amp * fade * _lattice(int(math.floor(u * cu)), int(math.floor(v * cv)), mat + _CELL_SEED)
-    hue = table[mat, 3]
-    if hue > 0:
-        h = hue * _value(um * (1.0 / _HUE_M), vm * (1.0 / _HUE_M), _HUE_SEED) / _VALUE_STD
-        return f * (1.0 + h), f, f * (1.0 - h)
-    return f, f, f
-
-
-@njit(cache=True, parallel=True, fastmath=True)
+@njit(cache=True, parallel=True, fastmath=True, error_model="numpy")
 def finish(t: np.ndarray, tri: np.ndarray, bary: np.ndarray, rays: np.ndarray, attr: np.ndarray,
            normals: np.ndarray, cos_v: np.ndarray, cos_s: np.ndarray, occluded: np.ndarray, flat: np.ndarray,
            offsets: np.ndarray, sizes: np.ndarray, angle: np.ndarray, sun: np.ndarray, sun_irr: float,
-           sky_irr: float, reflection: np.ndarray, use_reflection: bool, table: np.ndarray, octaves: np.ndarray,
+           sky_irr: float, reflection: np.ndarray, use_reflection: bool, table: np.ndarray, sums: np.ndarray,
            detail: bool, out: np.ndarray, vis: np.ndarray) -> None:
     """Radiance of every pixel (sky for misses) and whether the sun reaches it (``vis``).
 
-    ``detail`` False skips the procedural modulation (mirrored rays: reflections are blurred anyway)."""
+    ``sums`` holds ``noise_kernels.octave_sums`` of the pixels; ``detail`` False leaves the modulation
+    out (mirrored rays: reflections are blurred anyway)."""
     levels = sizes.shape[0] - 1
     per_pixel_angle = angle.shape[0] > 1
     for i in prange(t.shape[0]):
@@ -215,8 +158,8 @@ def finish(t: np.ndarray, tri: np.ndarray, bary: np.ndarray, rays: np.ndarray, a
         footprint = t[i] * a / max(cos_v[i], 0.25)
         uf = attr[k, 3] + bary[i, 0] * attr[k, 5] + bary[i, 1] * attr[k, 7]
         vf = attr[k, 4] + bary[i, 0] * attr[k, 6] + bary[i, 1] * attr[k, 8]
-        u = uf - math.floor(uf)
-        v = vf - math.floor(vf)
+        u = uf - np.floor(uf)  # np.floor of a float32 is an instruction, math.floor a C call
+        v = vf - np.floor(vf)
         lod = min(math.log2(max(footprint * attr[k, 9], 1.0)), float(levels))
         l0 = int(lod)
         frac = lod - l0
@@ -225,7 +168,8 @@ def finish(t: np.ndarray, tri: np.ndarray, bary: np.ndarray, rays: np.ndarray, a
         s0, s1 = sizes[l0], sizes[l1]
         i0 = offsets[l0] + (mat * s0 + min(int(v * s0), s0 - 1)) * s0 + min(int(u * s0), s0 - 1)
         i1 = offsets[l1] + (mat * s1 + min(int(v * s1), s1 - 1)) * s1 + min(int(u * s1), s1 - 1)
-        m0, m1, m2 = _modulation(uf, vf, attr[k, 12], footprint, mat, table, octaves) if detail else (1.0, 1.0, 1.0)
+        m0, m1, m2 = factors(uf, vf, attr[k, 12], footprint, mat, table, sums[i, 0], sums[i, 1]) if detail \
+            else (1.0, 1.0, 1.0)
         lit = 1.0 if sunlit else 0.0
         sky_w = 0.6 + 0.4 * normals[i, 2]
         light = sun_irr * cos_s[i] * lit + (sky_irr - 0.08) * sky_w + 0.08
@@ -253,7 +197,7 @@ def finish(t: np.ndarray, tri: np.ndarray, bary: np.ndarray, rays: np.ndarray, a
             out[i, c] = diffuse
 
 
-@njit(cache=True, nogil=True, fastmath=True)
+@njit(cache=True, nogil=True, fastmath=True, error_model="numpy")
 def develop_pixels(x: np.ndarray, vignette: np.ndarray, gain_rgb: np.ndarray, full_well: float, read_noise: float,
                    noise: np.ndarray, lut: np.ndarray, out: np.ndarray) -> None:
     """Vignetting, exposure × white balance, Poisson–Gaussian noise and the sRGB LUT in one pass.

@@ -1,8 +1,8 @@
 """Aperiodic albedo modulation: hashed value noise over rotated octaves, per-cell tones, a slow hue drift.
 
-This is the numpy reference and the parameter tables; ``kernels.finish`` evaluates the same maths
-per pixel (tests compare the two). A surface point is given by its metric texture coordinates
-(UV × tile size, per-face offsets already baked into the mesh UVs). The lattice values come from
+This is the numpy reference and the parameter tables; ``noise_kernels.octave_sums`` and ``factors``
+evaluate the same maths per pixel (tests compare the two). A surface point is given by its metric
+texture coordinates (UV × tile size, per-face offsets already baked into the mesh UVs). The lattice values come from
 an integer hash, so there is no tile: the hash input repeats only after ~2^16 lattice cells (over
 2 km even for the finest octave of any material); each octave is rotated by the
 golden angle and shifted, so lattice axes do not line up either. Octaves finer than ~2 pixels of

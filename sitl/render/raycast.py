@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import math
 import os
+import sys
+import types
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -66,8 +69,7 @@ class Renderer:
     """Holds the ray-casting scene and mip-mapped textures of one mesh; renders any number of views."""
 
     def __init__(self, mesh: TriMesh, textures: np.ndarray, threads: int = 0, backend: str = "auto") -> None:
-        import open3d as o3d  # heavy optional import, only where rendering happens
-
+        o3d = import_open3d()  # heavy optional import, only where rendering happens
         self._o3d = o3d
         self.threads = threads or len(os.sched_getaffinity(0))
         self.backend = _pick_backend(backend)
@@ -147,10 +149,8 @@ class Renderer:
         """First hits of (N, 6) rays: distance t (inf on miss), triangle id (−1 on miss), barycentric (u, v)."""
         tensor = self._o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, np.float32))  # no copy
         ans = self._scene.cast_rays(tensor, nthreads=self.threads)
-        t = ans["t_hit"].numpy()
-        tri = ans["primitive_ids"].numpy().view(np.int32)
-        tri[~np.isfinite(t)] = -1
-        return t, tri, ans["primitive_uvs"].numpy()
+        # a miss has t = inf and open3d's invalid id 0xFFFFFFFF, which reads −1 as int32
+        return ans["t_hit"].numpy(), ans["primitive_ids"].numpy().view(np.int32), ans["primitive_uvs"].numpy()
 
     def occluded(self, rays: np.ndarray) -> np.ndarray:
         """Whether anything lies along each of (N, 6) rays (shadow test)."""
@@ -168,7 +168,7 @@ class Renderer:
 
     def _shade_numba(self, rays: np.ndarray, pixel_angle_rad: float | np.ndarray, lighting: Lighting,
                      detail: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        from ofs_mission.sitl.render import kernels
+        from ofs_mission.sitl.render import kernels, noise_kernels
 
         rays = np.ascontiguousarray(rays, np.float32)
         t, tri, bary = self.cast(rays)
@@ -188,10 +188,13 @@ class Renderer:
                                       angle[spec] if angle.size > 1 else angle[0], lighting)
             kernels.scatter_rows(spec, mirrored, reflection)
         out, vis = np.empty((n, 3), np.float32), np.empty(n, np.bool_)
+        sums = np.empty((n, 2) if detail else (1, 2))
+        if detail:
+            noise_kernels.octave_sums(t, tri, bary, self._attr, cos_v, angle, self._noise_table, self._octaves, sums)
         kernels.finish(t, tri, bary, rays, self._attr, normals, cos_v, cos_s, occluded, self._flat, self._offsets,
                        self._sizes, angle, sun, np.float32(lighting.sun_irradiance),
-                       np.float32(lighting.sky_irradiance), reflection, bool(spec.size), self._noise_table,
-                       self._octaves, detail, out, vis)
+                       np.float32(lighting.sky_irradiance), reflection, bool(spec.size), self._noise_table, sums,
+                       detail, out, vis)
         return out, t, tri, vis
 
     def _mirrored(self, rays: np.ndarray, angle: float | np.ndarray, lighting: Lighting) -> np.ndarray:
@@ -286,6 +289,30 @@ class Renderer:
         ix = np.minimum((tc[:, 0] * size).astype(np.int32), size - 1)
         iy = np.minimum((tc[:, 1] * size).astype(np.int32), size - 1)
         return np.take(self._flat, self._offsets[level] + (mat * size + iy) * size + ix, axis=0)
+
+
+_PLOTLY_VIEWER = "open3d.visualization.draw_plotly"
+
+
+def import_open3d() -> Any:
+    """``import open3d`` without its plotly/dash viewer, which ray casting never uses.
+
+    ``open3d.visualization`` imports ``draw_plotly`` and with it dash and plotly: half of open3d's
+    import (~0.4 of ~0.75 CPU-s), paid by every capture run and every spawned render worker. A
+    stand-in module whose three functions say why they are missing takes its place (only when this
+    process has not imported open3d already)."""
+    if "open3d" not in sys.modules and _PLOTLY_VIEWER not in sys.modules:
+        viewer = types.ModuleType(_PLOTLY_VIEWER, "Stand-in: ofs imports open3d without the plotly viewer.")
+
+        def missing(*_args: Any, **_kwargs: Any) -> None:
+            raise RuntimeError("open3d's plotly viewer is not loaded in this process "
+                               "(ofs_mission.sitl.render.raycast.import_open3d left it out)")
+
+        viewer.get_plotly_fig = viewer.draw_plotly = viewer.draw_plotly_server = missing  # type: ignore[attr-defined]
+        sys.modules[_PLOTLY_VIEWER] = viewer
+    import open3d
+
+    return open3d
 
 
 def scenes_created() -> int:

@@ -205,3 +205,34 @@ def test_capture_water_mirrors_the_building_only_with_reflections():
     assert changed.sum() > 500 and np.all(on.material[changed] == water)
     # the mirrored brick is redder than the mirrored sky
     assert on.radiance[changed][:, 0].mean() > off.radiance[changed][:, 0].mean()
+
+
+OPEN3D_ALONE = """
+import json, sys
+import numpy as np
+from ofs_mission.sitl.render.raycast import import_open3d
+o3d = import_open3d()
+scene = o3d.t.geometry.RaycastingScene()
+scene.add_triangles(o3d.core.Tensor(np.array([[0, 0, 0], [4, 0, 0], [0, 4, 0]], np.float32)),
+                    o3d.core.Tensor(np.array([[0, 1, 2]], np.uint32)))
+hit = scene.cast_rays(o3d.core.Tensor(np.array([[1, 1, 2.5, 0, 0, -1]], np.float32)))["t_hit"].numpy()
+try:
+    o3d.visualization.draw_plotly([])
+    viewer = "ran"
+except RuntimeError as exc:
+    viewer = str(exc)
+print(json.dumps({"t": float(hit[0]), "dash": "dash" in sys.modules, "plotly": "plotly" in sys.modules,
+                  "viewer": viewer}))
+"""
+
+
+def test_capture_open3d_loads_without_its_plotly_viewer():
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", OPEN3D_ALONE], capture_output=True, text=True, timeout=120,
+                         check=True).stdout
+    doc = json.loads(out.strip().splitlines()[-1])
+    assert doc["t"] == pytest.approx(2.5) and not doc["dash"] and not doc["plotly"]
+    assert "import_open3d" in doc["viewer"]

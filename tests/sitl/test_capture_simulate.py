@@ -213,10 +213,11 @@ root = Path(sys.argv[1])
 scene, mission = load_scene(root / "scene"), load_mission(root / "mission.json")
 shots = shots_from_mission(mission)[20:26]
 before = pool_context().get_start_method()
+warm = "numba.np.arraymath" in sys.modules and "dash" not in sys.modules  # numba registries in, no viewer
 base = CaptureOptions(width_px=96, truth_maps=False)
 two = simulate_captures(mission, scene, shots, root / "fork2", replace(base, workers=2))
 one = simulate_captures(mission, scene, shots, root / "fork1", replace(base, workers=1))
-print(json.dumps({"before": before, "after": pool_context().get_start_method(),
+print(json.dumps({"before": before, "warm": warm, "after": pool_context().get_start_method(),
                   "same": [r.sha256 for r in one.manifest.records] == [r.sha256 for r in two.manifest.records]}))
 """
 
@@ -229,8 +230,9 @@ def test_capture_fresh_process_forks_its_workers_and_writes_the_same_images(worl
     out = subprocess.run([sys.executable, "-c", FORKED_RUN, str(root)], capture_output=True, text=True, timeout=300,
                          check=True).stdout
     doc = json.loads(out.strip().splitlines()[-1])
-    # nothing rendered yet: fork (children inherit the imports); once a scene exists here: spawn
-    assert doc == {"before": "fork", "after": "spawn", "same": True}
+    # nothing rendered yet: fork (children inherit open3d without its plotly viewer and numba's typing
+    # registries, ~0.3 CPU-s each otherwise); once a scene exists here: spawn
+    assert doc == {"before": "fork", "warm": True, "after": "spawn", "same": True}
 
 
 def test_capture_worker_pool_writes_the_same_images(world, tmp_path):

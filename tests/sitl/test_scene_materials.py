@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ofs_mission.sitl.render import kernels, noise
+from ofs_mission.sitl.render import noise, noise_kernels
 from ofs_mission.sitl.render.camera import CameraPose, PinholeCamera
 from ofs_mission.sitl.render.raycast import Lighting, Renderer
 from ofs_mission.sitl.scene.materials import BY_NAME, make_textures, material_id
@@ -87,9 +87,10 @@ def test_materials_numba_hash_and_constants_match_the_numpy_reference():
     ix = np.array([0, 1, -1, 123456, -98765, 2**20])
     iy = np.array([0, -7, 5, 42, 31337, -(2**19)])
     ref = noise.lattice(ix, iy, 37)
-    fast = np.array([kernels._lattice(int(a), int(b), 37) for a, b in zip(ix, iy, strict=True)])
+    fast = np.array([noise_kernels._lattice(int(a), int(b), 37) for a, b in zip(ix, iy, strict=True)])
     assert np.array_equal(ref, fast) and np.all(np.abs(ref) <= 1.0)
-    assert (kernels._CELL_SEED, kernels._HUE_SEED, kernels._HUE_M, kernels._VALUE_STD) == (
+    assert (noise_kernels._CELL_SEED, noise_kernels._HUE_SEED, noise_kernels._HUE_M,
+            noise_kernels._VALUE_STD) == (
         noise.CELL_SEED, noise.HUE_SEED, noise.HUE_WAVELENGTH_M, noise.VALUE_STD)
 
 
