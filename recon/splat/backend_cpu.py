@@ -1,11 +1,15 @@
 """The ``cpu`` backend: numba projection and tile rasteriser wrapped as torch autograd functions.
 
 Arrays stay in the parameters' dtype (float32 in training, float64 in the reference tests) and are shared
-with torch without copies; the kernels compute in float64 either way.
+with torch without copies; the kernels compute in float64 either way. Outputs nobody differentiates get no
+materialised zero gradients. ``torch_threads(1)`` around a training loop leaves the cores to the numba
+kernels: torch's OpenMP workers spin after every parallel op and only took CPU from them.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -26,6 +30,17 @@ def _dtype(x: torch.Tensor) -> Any:
     return np.float32 if x.dtype == torch.float32 else np.float64
 
 
+@contextmanager
+def torch_threads(count: int = 1) -> Iterator[None]:
+    """Torch with ``count`` intra-op threads inside the block (the numba kernels keep theirs), restored after."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(count)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 class _Project(torch.autograd.Function):
     @staticmethod
     def forward(ctx: Any, means: torch.Tensor, log_scales: torch.Tensor, quats: torch.Tensor,
@@ -38,6 +53,7 @@ class _Project(torch.autograd.Function):
         depth, valid = np.zeros(n, dt), np.zeros(n, np.bool_)
         kp.project_forward(m, s, q, rot, trans, intr, lim, mean2d, conic, cov2d, depth, valid)
         ctx.saved = (m, s, q, rot, trans, intr, lim, conic, valid)
+        ctx.set_materialize_grads(False)
         ctx.dtypes = (means.dtype, log_scales.dtype, quats.dtype)
         out = [torch.from_numpy(a) for a in (mean2d, conic, cov2d, depth)]
         valid_t = torch.from_numpy(valid)
@@ -70,6 +86,7 @@ class _Rasterize(torch.autograd.Function):
         blends = np.zeros(get_num_threads(), np.int64)
         kr.rasterize_forward(offsets, ids, *arrays, w, h, image, t_final, n_last, blends)
         ctx.saved = (offsets, ids, arrays, t_final, n_last, w, h)
+        ctx.set_materialize_grads(False)
         ctx.stats, ctx.dtypes = stats, (mean2d.dtype, conic.dtype, opacity.dtype, colors.dtype)
         stats["overlaps"] = int(ids.shape[0])
         stats["covered_px"] = int(np.count_nonzero(t_final < 1.0))
@@ -84,7 +101,8 @@ class _Rasterize(torch.autograd.Function):
         ctx.saved = None
         n, dt = arrays[0].shape[0], arrays[0].dtype
         out = np.empty((n, kr.GRAD_COLS), dt)
-        kr.rasterize_backward(offsets, ids, *arrays, w, h, t_final, n_last, _np(g_image, dt), out, get_num_threads())
+        g_img = _np(g_image, dt) if g_image is not None else np.zeros((h, w, 3), dt)
+        kr.rasterize_backward(offsets, ids, *arrays, w, h, t_final, n_last, g_img, out, get_num_threads())
         ctx.stats["contribution"] = out[:, 9].copy()
         g = torch.from_numpy(out)
         grads = (g[:, 0:2], g[:, 2:5], g[:, 5], g[:, 6:9])

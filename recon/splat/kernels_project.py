@@ -150,8 +150,9 @@ def project_backward(means: np.ndarray, log_scales: np.ndarray, quats: np.ndarra
                 g_log_scales[i, k] = 0.0
             for k in range(4):
                 g_quats[i, k] = 0.0
-            if not valid[i]:
-                continue
+            if not valid[i] or (g_mean2d[i, 0] == 0.0 and g_mean2d[i, 1] == 0.0 and g_conic[i, 0] == 0.0
+                                and g_conic[i, 1] == 0.0 and g_conic[i, 2] == 0.0):
+                continue  # off screen or no pixel: the gradients are exactly zero
             _frame(means, i, rot, trans, t)
             for k in range(3):
                 s[k] = math.exp(log_scales[i, k])

@@ -21,6 +21,8 @@ os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")
 
 from numba import get_num_threads, njit, prange  # noqa: E402
 
+from ofs_mission.recon.splat.kernels_sched import costliest_first, fetch_add  # noqa: E402
+
 TILE = 16
 ALPHA_MIN = 1.0 / 255.0
 ALPHA_MAX = 0.99
@@ -58,7 +60,8 @@ def bin_tiles(mean2d: np.ndarray, cov2d: np.ndarray, opacity: np.ndarray, depth:
 def _bin_tiles(mean2d: np.ndarray, cov2d: np.ndarray, opacity: np.ndarray, depth: np.ndarray,
                valid: np.ndarray, width: int, height: int, workers: int) -> tuple:
     """``bin_tiles`` in parallel: boxes and counts over Gaussians, the fill over bands of tile rows (each band
-    in index order), then each tile's list stably sorted by depth, which is the order of one global stable sort."""
+    in index order), then each tile's list stably sorted by depth (tiles drawn longest first from a shared counter),
+    which is the order of one global stable sort."""
     tiles_x = (width + TILE - 1) // TILE
     tiles_y = (height + TILE - 1) // TILE
     n_tiles = tiles_x * tiles_y
@@ -93,13 +96,20 @@ def _bin_tiles(mean2d: np.ndarray, cov2d: np.ndarray, opacity: np.ndarray, depth
                     t = ty * tiles_x + tx - base
                     ids[fill[t]] = i
                     fill[t] += 1
-    for t in prange(n_tiles):
-        s, e = offsets[t], offsets[t + 1]
-        if e - s > 1:
-            seg = ids[s:e].copy()
-            order = np.argsort(depth[seg], kind="mergesort")
-            for j in range(e - s):
-                ids[s + j] = seg[order[j]]
+    longest = costliest_first(offsets)
+    counter = np.zeros(1, np.int64)
+    for _ in prange(workers):
+        while True:
+            j = fetch_add(counter, 0, 1)
+            if j >= n_tiles:
+                break
+            t = longest[j]
+            s, e = offsets[t], offsets[t + 1]
+            if e - s > 1:
+                seg = ids[s:e].copy()
+                order = np.argsort(depth[seg], kind="mergesort")
+                for q in range(e - s):
+                    ids[s + q] = seg[order[q]]
     return offsets, ids
 
 
@@ -158,19 +168,25 @@ def rasterize_forward(offsets: np.ndarray, ids: np.ndarray, mean2d: np.ndarray, 
 
     ``blends`` (one slot per worker, its length is the worker count) receives the (pixel, Gaussian) pairs
     composited: the work the kernel does, ∝ covered pixels × Gaussians per pixel.
-    Tiles are dealt to ``workers`` round robin (neighbouring tiles cost about the same, so the load balances);
-    arrays may be float32 or float64, the arithmetic is float64.
+    Workers draw tiles, longest list first, from a shared counter (each pixel's result does not depend on who
+    renders it); arrays may be float32 or float64, the arithmetic is float64.
     """
     tiles_x = (width + TILE - 1) // TILE
     n_tiles = offsets.shape[0] - 1
     workers = blends.shape[0]
+    order = costliest_first(offsets)
+    counter = np.zeros(1, np.int64)
     for wk in prange(workers):
         count = 0
         trans = np.empty(TILE * TILE)
         col = np.empty((TILE * TILE, 3))
         last = np.empty(TILE * TILE, np.int64)
         done = np.empty(TILE * TILE, np.bool_)
-        for tile in range(wk, n_tiles, workers):
+        while True:
+            j = fetch_add(counter, 0, 1)
+            if j >= n_tiles:
+                break
+            tile = order[j]
             x0, y0 = (tile % tiles_x) * TILE, (tile // tiles_x) * TILE
             x1, y1 = min(x0 + TILE, width), min(y0 + TILE, height)
             start, end = offsets[tile], offsets[tile + 1]

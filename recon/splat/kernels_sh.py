@@ -144,6 +144,21 @@ def colour_forward(dc: np.ndarray, rest: np.ndarray, codes: np.ndarray, decoder:
                 rgb[i, ch] = max(s, 0.0)
 
 
+@njit(cache=True, inline="always")
+def _zero_grads(g_dc: np.ndarray, g_rest: np.ndarray, g_codes: np.ndarray, g_means: np.ndarray, compact: bool,
+                i: int) -> None:
+    for ch in range(3):
+        g_dc[i, ch] = 0.0
+        g_means[i, ch] = 0.0
+    if compact:
+        for d in range(g_codes.shape[1]):
+            g_codes[i, d] = 0.0
+    else:
+        for j in range(15):
+            for ch in range(3):
+                g_rest[i, j, ch] = 0.0
+
+
 @njit(cache=True, parallel=True)
 def colour_backward(dc: np.ndarray, rest: np.ndarray, codes: np.ndarray, decoder: np.ndarray, compact: bool,
                     means: np.ndarray, centre: np.ndarray, degree: int, rgb: np.ndarray, g_rgb: np.ndarray,
@@ -159,6 +174,9 @@ def colour_backward(dc: np.ndarray, rest: np.ndarray, codes: np.ndarray, decoder
         hi = np.empty((15, 3))
         g_hi = np.zeros((15, 3))
         for i in range(wk * chunk, min(n, (wk + 1) * chunk)):
+            if g_rgb[i, 0] == 0.0 and g_rgb[i, 1] == 0.0 and g_rgb[i, 2] == 0.0:
+                _zero_grads(g_dc, g_rest, g_codes, g_means, compact, i)  # off screen: exactly zero
+                continue
             x, y, z, nrm = _unit(means, i, centre)
             _bases(x, y, z, degree, b)
             _dbases(x, y, z, degree, dx, dy, dz)

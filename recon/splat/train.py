@@ -13,6 +13,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,10 +22,12 @@ import numpy as np
 import torch
 
 from ofs_mission.fileio import atomic_write_bytes
+from ofs_mission.recon.splat.backend_cpu import torch_threads
 from ofs_mission.recon.splat.data import SplatInput, SplatView
 from ofs_mission.recon.splat.densify import Densifier, DensifyConfig
 from ofs_mission.recon.splat.losses import photometric_loss, psnr
 from ofs_mission.recon.splat.model import GaussianModel, apply_exposure
+from ofs_mission.recon.splat.optim import SplatAdam
 from ofs_mission.recon.splat.rasterizer import SplatError, render
 
 log = logging.getLogger(__name__)
@@ -78,10 +81,12 @@ def scene_extent(views: list[SplatView]) -> float:
     return 1.1 * float(np.linalg.norm(centres - centres.mean(0), axis=1).max()) or 1.0
 
 
-def _optimizer(model: GaussianModel, lr: dict[str, float], extent: float) -> torch.optim.Adam:
+def _optimizer(model: GaussianModel, lr: dict[str, float], extent: float, backend: str = "cpu") -> torch.optim.Adam:
     groups = [{"params": [p], "lr": lr[name] * (extent if name == "means" else 1.0), "name": name, "eps": 1e-15}
               for name, p in model.named_parameters()]
-    return torch.optim.Adam(groups, fused=True)  # one pass per tensor on CPU too
+    if backend == "cpu":
+        return SplatAdam(groups)  # one in-place numba pass per tensor over both cores
+    return torch.optim.Adam(groups, fused=True)
 
 
 def _means_lr(config: TrainConfig, extent: float, it: int) -> float:
@@ -149,7 +154,7 @@ def train_splat(data: SplatInput, config: TrainConfig, work_dir: Path | None = N
     model = _restore(ck, len(data.views)) if ck else _initial(data, config)
     device = "cuda" if config.backend == "cuda" else "cpu"
     model.to(device)
-    opt = _optimizer(model, config.lr, extent)
+    opt = _optimizer(model, config.lr, extent, config.backend)
     dens = Densifier(config.densify_config(), model.count, device)
     start, elapsed = 0, 0.0
     if ck:
@@ -160,14 +165,16 @@ def train_splat(data: SplatInput, config: TrainConfig, work_dir: Path | None = N
     seconds = {"init": time.perf_counter() - t0}
     t1 = time.perf_counter()
     last_psnr, peak = float("nan"), model.count
-    for it in range(start, config.iterations):
-        view_i = train_idx[_view_order(config.seed, len(train_idx), it)]
-        last_psnr = _step(model, opt, dens, data.views[view_i], view_i, config, extent, it)
-        peak = max(peak, model.count)
-        if progress:
-            progress(it + 1, last_psnr, model.count)
-        if ck_path and ((it + 1) % config.checkpoint_every == 0 or it + 1 == config.iterations):
-            _save(ck_path, model, opt, dens, it + 1, fp, elapsed + time.perf_counter() - t1)
+    # CPU backend: the numba kernels do the parallel work; torch's spinning OpenMP workers would take their cores
+    with torch_threads(1) if config.backend == "cpu" else nullcontext():
+        for it in range(start, config.iterations):
+            view_i = train_idx[_view_order(config.seed, len(train_idx), it)]
+            last_psnr = _step(model, opt, dens, data.views[view_i], view_i, config, extent, it)
+            peak = max(peak, model.count)
+            if progress:
+                progress(it + 1, last_psnr, model.count)
+            if ck_path and ((it + 1) % config.checkpoint_every == 0 or it + 1 == config.iterations):
+                _save(ck_path, model, opt, dens, it + 1, fp, elapsed + time.perf_counter() - t1)
     seconds["train"] = elapsed + time.perf_counter() - t1
     return TrainResult(model=model, iterations=config.iterations, resumed_from=start, seconds=seconds,
                        train_psnr=last_psnr, peak_gaussians=peak, state_bytes=_state_bytes(model, opt))

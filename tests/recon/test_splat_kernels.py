@@ -38,7 +38,7 @@ def _loss_and_grad(fn, a: torch.Tensor, b: torch.Tensor) -> tuple[float, torch.T
     return float(loss.detach()), x.grad
 
 
-@pytest.mark.parametrize("shape", [(20, 24), (5, 3), (48, 64)])  # (5, 3): smaller than the 11-tap window
+@pytest.mark.parametrize("shape", [(20, 24), (5, 3), (48, 64), (75, 9)])  # (5, 3): smaller than the window; (75, 9): three row bands
 def test_fused_loss_and_its_gradient_match_torch_autograd(shape):
     g = torch.Generator().manual_seed(20)
     a = torch.rand(*shape, 3, generator=g, dtype=torch.float64)
