@@ -39,12 +39,21 @@ GIMBAL_FLAGS_ROLL_PITCH_LOCK = 4 | 8  # GIMBAL_MANAGER_FLAGS_ROLL_LOCK | PITCH_L
 FIRMWARES = ("px4", "ardupilot")
 PX4_ACCEPTANCE_RADIUS_M = 2.0  # NAV_ACC_RAD (PX4's default, set at boot by the SITL runner): a waypoint counts as
 # reached this far short of it, so the exit of a strip is accepted ≈ 2 m before its last photo
-PX4_TRIGGER_OVERSHOOT_M = 0.2  # PX4's distance trigger fires on the first position past the distance and restarts
-# from there: every spacing came out 0.1–0.35 m long in SITL (5–15 m/s), ≈ 0.3 overlap points; so ask this much less
+# PX4's distance trigger fires on the first position past the distance and restarts from there: every spacing comes
+# out 0.1–0.35 m long in SITL (5–15 m/s), ≈ 0.3 overlap points. It is asked for the spacing itself, not less: the strip
+# speed's 2 % margin under s_photo / T_min is all there is for SIH flying up to 2 % fast late in a strip (6.31 m/s on a
+# 6.18 m/s strip), and asking 0.2 m short gave that away (a 1.98 s interval there, one photo lost in 3 flights)
 RUNOUT_PHASE_M = 5.0  # room for the distance trigger's phase error past the exit (see runout_m)
-RUNIN_M = 6.0  # a run-in on the strip's line before its entry: PX4 corners there and crosses the entry straight,
-# so the first photo (taken where the entry is accepted) is on the line; coming in from the side it was 1.6 m off
-# and the first pair of a side-looking oblique lost 2 overlap points
+RUNIN_M = 15.0  # a run-in on the strip's line before its entry: PX4 corners there and crosses the entry straight,
+# so the first photo (taken where the entry is accepted) is on the line. After the 90° turn out of the hop between
+# strips PX4 SITL (SIH) overshoots the new line by 1.2-1.7 m and needs ~10 s to settle (its velocity integrator still
+# pushes the way it flew the hop); with 6 m the first 2-3 photos of a strip were taken there, and the side overlap at
+# strip starts came out 1.3-2.0 points short; from 15 m on they are within ≈ 1 m (QGC's multirotor turnaround is 10 m)
+RUNIN_ACCEPTANCE_M = 5.0  # NAV_WAYPOINT p2 of a 15 m run-in: PX4 may turn onto the line 5 m early (faster corners,
+# the straight 10 m still settle it); with the 2 m default the longer run-in added 3-5 % to a nadir sortie in SITL
+RUNIN_CROSS_M = 6.0  # the run-in of an oblique looking across its track: its front overlap hangs on the heading, and
+# the heading swings 1-2° when PX4 passes a waypoint fast and rolled hard (sideways flight); after 6 m the entry is
+# passed at 3-4 m/s, after 12-18 m at 7 m/s, where the first photo pair lost 1.4-3.4 points (SITL, 3 of 3 flights)
 
 
 def f32(value: float) -> float:
@@ -165,17 +174,16 @@ def _spacing_m(leg: Leg) -> float:
     return leg.capture.distance_m if leg.capture.distance_m > 0 else leg.capture.interval_s * leg.speed_m_s
 
 
-def trigger_distance_m(leg: Leg, firmware: str) -> float:
-    """DO_SET_CAM_TRIGG_DIST's distance: the photo spacing, less PX4's overshoot on PX4."""
-    spacing = _spacing_m(leg)
-    return spacing - PX4_TRIGGER_OVERSHOOT_M if firmware == "px4" and spacing > 4 * PX4_TRIGGER_OVERSHOOT_M else spacing
+def trigger_distance_m(leg: Leg) -> float:
+    """DO_SET_CAM_TRIGG_DIST's distance: the photo spacing (on PX4 too, see the note above ``RUNOUT_PHASE_M``)."""
+    return _spacing_m(leg)
 
 
 def _start_capture(b: _Builder, leg: Leg) -> None:
     if _interval_capture(b, leg):
         b.do(IMAGE_START_CAPTURE, 0.0, leg.capture.interval_s, 0.0, 0.0)
     else:  # p3 = 1: one photo at once, so the strip entry is covered (ArduPilot #13779)
-        b.do(DO_SET_CAM_TRIGG_DIST, trigger_distance_m(leg, b.firmware), 0.0, 1.0, 0.0)
+        b.do(DO_SET_CAM_TRIGG_DIST, trigger_distance_m(leg), 0.0, 1.0, 0.0)
 
 
 def _stop_capture(b: _Builder, leg: Leg) -> None:
@@ -192,6 +200,15 @@ def runout_m(leg: Leg) -> float:
     exit itself (accepted 2 m early) lost it, and a DO_DIGICAM shot there came < T_min after the one before.
     Less than a spacing past the last photo, the run-out never adds one."""
     return min(RUNOUT_PHASE_M, 0.5 * _spacing_m(leg)) + PX4_ACCEPTANCE_RADIUS_M
+
+
+def runin_m(leg: Leg) -> float:
+    """Run-in before a PX4 strip's entry: ``RUNIN_CROSS_M`` for an oblique that looks across its track (more than
+    45° off it), else ``RUNIN_M`` (nadir looks along the flight heading)."""
+    a, b = leg.waypoints[0], leg.waypoints[-1]
+    track = math.degrees(math.atan2((b.lon_deg - a.lon_deg) * math.cos(math.radians(a.lat_deg)), b.lat_deg - a.lat_deg))
+    across = abs(math.sin(math.radians(leg.look_azimuth_deg - track))) > math.sin(math.radians(45.0))
+    return RUNIN_CROSS_M if across and leg.gimbal_pitch_deg > -80.0 else RUNIN_M
 
 
 def _along_strip(leg: Leg, from_exit: bool, metres: float) -> tuple[float, float]:
@@ -213,8 +230,10 @@ def _point(b: _Builder, p: RoutePoint, transit: float) -> None:
         b.gimbal(leg.gimbal_pitch_deg)
         b.set_speed(transit)
         if _runs_in_and_out(b, leg):  # corner here, then straight on through the entry at the strip speed
-            lat, lon = _along_strip(leg, from_exit=False, metres=RUNIN_M)
-            b.nav(NAV_WAYPOINT, lat, lon, w.alt_rel_m, 0.0, 0.0, 0.0, _heading(w.heading_deg))
+            run = runin_m(leg)
+            lat, lon = _along_strip(leg, from_exit=False, metres=run)
+            accept = RUNIN_ACCEPTANCE_M if run > RUNIN_CROSS_M else 0.0  # 0: PX4's NAV_ACC_RAD
+            b.nav(NAV_WAYPOINT, lat, lon, w.alt_rel_m, 0.0, accept, 0.0, _heading(w.heading_deg))
             b.set_speed(leg.speed_m_s)
     b.nav(NAV_WAYPOINT, w.lat_deg, w.lon_deg, w.alt_rel_m, 0.0, 0.0, 0.0, _heading(w.heading_deg))
     if leg is None:

@@ -38,8 +38,8 @@ def test_distance_triggers_bracket_every_leg(mav_mission):
     stops = [k for k, it in enumerate(items) if it.command == mi.DO_SET_CAM_TRIGG_DIST and it.param1 == 0]
     assert len(starts) == len(stops) == len(legs)
     for leg, a, b in zip(legs, starts, stops, strict=True):
-        # PX4 fires on the first position past the distance and restarts there: asked 0.2 m short of the spacing
-        assert items[a].param1 == pytest.approx(leg.capture.distance_m - 0.2, rel=1e-6)
+        # the spacing itself: asking PX4 less would eat the strip speed's margin under T_min (SIH flies up to 2 % fast)
+        assert items[a].param1 == pytest.approx(leg.capture.distance_m, rel=1e-6)
         assert items[a].param3 == 1.0  # first photo at the strip entry (ArduPilot #13779)
         navs = [it for it in items[a:b] if it.command == mi.NAV_WAYPOINT]
         assert len(navs) == 2  # the exit waypoint, then the run-out, are flown while triggering
@@ -58,12 +58,37 @@ def test_distance_triggers_bracket_every_leg(mav_mission):
         runin = next(it for it in reversed(items[:a - 1]) if it.command == mi.NAV_WAYPOINT)
         run_in_xy, at_entry, at_exit = (np.array(mav_mission.frame.to_local(it.y / 1e7, it.x / 1e7))
                                         for it in (runin, entry, navs[0]))
-        back = (at_entry - at_exit) / np.linalg.norm(at_entry - at_exit)  # 6 m before the entry, on the strip line
-        assert (run_in_xy - at_entry) @ back == pytest.approx(6.0, abs=0.03)
-        assert np.linalg.norm(run_in_xy - at_entry) == pytest.approx(6.0, abs=0.03)
+        back = (at_entry - at_exit) / np.linalg.norm(at_entry - at_exit)  # 15 m before the entry, on the strip line
+        assert (run_in_xy - at_entry) @ back == pytest.approx(15.0, abs=0.03)
+        assert np.linalg.norm(run_in_xy - at_entry) == pytest.approx(15.0, abs=0.03)
         speed = next(it for it in reversed(items[:a]) if it.command == mi.DO_CHANGE_SPEED)
         assert (speed.param1, speed.param3) == (1.0, -1.0)
         assert speed.param2 == pytest.approx(leg.speed_m_s, rel=1e-6)
+
+
+def test_run_in_is_short_only_for_obliques_looking_across_their_track():
+    """Nadir and obliques looking along their line (N/S on N-S lines) get the 15 m run-in; E/W obliques on the
+    same lines look 90° across it and keep 6 m (their heading swings when PX4 passes the entry fast)."""
+    from ofs_mission.geo.area import load_area
+    from ofs_mission.geo.camera import load_camera
+    from ofs_mission.settings import PlanSettings
+    from ofs_mission.survey import plan_survey
+
+    area = {"type": "Polygon", "coordinates": [[[8.54, 47.37], [8.5402, 47.37], [8.5402, 47.37015], [8.54, 47.37015],
+                                                [8.54, 47.37]]]}
+    m = plan_survey(load_area(area), load_camera("generic"),
+                    PlanSettings(altitude_m=50, grid_angle_deg=0.0, directions=("nadir", "N", "E", "S", "W")))
+    want = {"nadir": 15.0, "N": 15.0, "S": 15.0, "E": 6.0, "W": 6.0}
+    assert {leg.direction: mi.runin_m(leg) for leg in m.legs} == want
+    items = mi.mission_items(m, 0, "px4")
+    for leg in m.legs:  # the waypoint before each entry lies that far back on the strip line
+        k = next(k for k, it in enumerate(items) if it.command == mi.NAV_WAYPOINT
+                 and (it.x, it.y) == (round(leg.waypoints[0].lat_deg * 1e7), round(leg.waypoints[0].lon_deg * 1e7)))
+        runin = next(it for it in reversed(items[:k]) if it.command == mi.NAV_WAYPOINT)
+        xy = [np.array(m.frame.to_local(p[1], p[0])) for p in ((runin.x / 1e7, runin.y / 1e7),
+                                                                (leg.waypoints[0].lat_deg, leg.waypoints[0].lon_deg))]
+        assert np.linalg.norm(xy[0] - xy[1]) == pytest.approx(want[leg.direction], abs=0.03)
+        assert runin.param2 == (5.0 if want[leg.direction] == 15.0 else 0.0)  # turn onto the line 5 m early (long)
 
 
 def test_interval_legs_use_the_distance_trigger_on_px4(dji_mission):
@@ -73,7 +98,7 @@ def test_interval_legs_use_the_distance_trigger_on_px4(dji_mission):
     trig = [it for it in items if it.command == mi.DO_SET_CAM_TRIGG_DIST]
     legs = dji_mission.sortie_legs(0)
     assert [it.param1 for it in trig] == pytest.approx(
-        [v for leg in legs for v in (leg.capture.interval_s * leg.speed_m_s - 0.2, 0.0)], rel=1e-6)
+        [v for leg in legs for v in (leg.capture.interval_s * leg.speed_m_s, 0.0)], rel=1e-6)
     assert [it.param3 for it in trig] == [1.0, 0.0] * len(legs)  # one shot at each entry
     # no single shot at the exit (it came < T_min after the trigger's last): the trigger stops after the run-out
     assert not any(it.command == mi.DO_DIGICAM_CONTROL for it in items)
