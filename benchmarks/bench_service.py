@@ -2,15 +2,23 @@
 
 Target (issue 7): ≥ 100 uploads/s. The phone sends one frame every ~2 s per drone, so the ratio to
 the target is the headroom for a fleet. Every upload is durable (fsync of the frame, its directory
-and the SQLite commit) before the 201. Run:
+and the SQLite commit) before the 201; concurrent uploads share the directory fsync and the commit
+(``ofs_mission/service/commits.py``). The server process's CPU ms per upload is the figure to compare
+on a shared machine. Run:
 
     .venv/bin/python benchmarks/bench_service.py [--frames 400] [--size 640x480]
+
+Interleaved A/B against HEAD before group commit (2026-12-15, ext4, 2 cores at load 15; medians of 4
+runs of 200 frames): 1 client 32 → 40 uploads/s, 3.20 → 2.63 server CPU ms per upload (0.82×);
+4 clients 55 → 91/s, 3.08 → 2.28 ms (0.74×). uvicorn's httptools parser instead of h11 gave a further
+2.48 / 1.93 ms (not adopted: the header-timeout guard in ``server.py`` is written for h11).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import signal
 import subprocess
@@ -18,6 +26,7 @@ import sys
 import tempfile
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import httpx
@@ -53,8 +62,22 @@ def start(data: Path, *extra: str) -> tuple[subprocess.Popen, str, str]:
     raise SystemExit("the service did not start")
 
 
-def run(url: str, token: str, survey: str, jobs: list[tuple[dict, bytes]], clients: int) -> float:
-    """Upload ``jobs`` with ``clients`` threads (one connection each); uploads per second."""
+@dataclass(frozen=True)
+class Rate:
+    """One upload run: uploads per second, and the server process's CPU milliseconds per upload."""
+
+    per_s: float
+    cpu_ms: float
+
+
+def cpu_s(pid: int) -> float:
+    """CPU seconds (user + system, all threads) the process ``pid`` has used so far (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def run(url: str, token: str, survey: str, jobs: list[tuple[dict, bytes]], clients: int, pid: int) -> Rate:
+    """Upload ``jobs`` with ``clients`` threads (one connection each, as phones of a fleet), server ``pid``."""
     shares = [jobs[k::clients] for k in range(clients)]
     failures: list[int] = []
 
@@ -66,18 +89,18 @@ def run(url: str, token: str, survey: str, jobs: list[tuple[dict, bytes]], clien
                     failures.append(status)
 
     threads = [threading.Thread(target=worker, args=(s,)) for s in shares]
-    t0 = time.perf_counter()
+    cpu0, t0 = cpu_s(pid), time.perf_counter()
     for t in threads:
         t.start()
     for t in threads:
         t.join()
-    elapsed = time.perf_counter() - t0
+    elapsed, cpu = time.perf_counter() - t0, cpu_s(pid) - cpu0
     if failures:
         raise SystemExit(f"{len(failures)} uploads failed: {sorted(set(failures))}")
-    return len(jobs) / elapsed
+    return Rate(len(jobs) / elapsed, 1000 * cpu / len(jobs))
 
 
-def measure(root: Path, frames: int, size: tuple[int, int]) -> tuple[list[tuple[int, float]], float]:
+def measure(root: Path, frames: int, size: tuple[int, int]) -> tuple[list[tuple[int, Rate]], float]:
     """(clients, uploads/s) for 1 and 4 clients against a fresh server with its data under ``root``."""
     proc, url, token = start(root / "data")
     try:
@@ -91,7 +114,7 @@ def measure(root: Path, frames: int, size: tuple[int, int]) -> tuple[list[tuple[
         rng = np.random.default_rng(0)
         jobs = [(r, noise_jpeg(rng, size)) for r in records]
         mean_kib = sum(len(f) for _, f in jobs) / len(jobs) / 1024
-        return [(n, run(url, token, s, jobs, n)) for n, s in zip((1, 4), surveys, strict=True)], mean_kib
+        return [(n, run(url, token, s, jobs, n, proc.pid)) for n, s in zip((1, 4), surveys, strict=True)], mean_kib
     finally:
         proc.send_signal(signal.SIGTERM)
         proc.wait(timeout=10)
@@ -108,15 +131,17 @@ def main() -> None:
     if Path("/dev/shm").is_dir():
         roots["tmpfs"] = Path(tempfile.mkdtemp(prefix="ofs-bench-", dir="/dev/shm"))
     table = Table(title=f"ofs serve uploads: {args.frames} frames {size[0]}×{size[1]} JPEG + metadata over "
-                        "loopback; 201 only after fsync(frame), fsync(dir), SQLite FULL commit")
-    for col in ("data on", "clients", "uploads/s", "÷ target 100/s", "ms per upload per client", "frame KiB"):
+                        "loopback; 201 only after fsync(frame), fsync(dir), SQLite FULL commit; load average "
+                        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    for col in ("data on", "clients", "uploads/s", "÷ target 100/s", "ms per upload per client",
+                "server CPU ms / upload", "frame KiB"):
         table.add_column(col, justify="right")
     try:
         for label, root in roots.items():
             rows, kib = measure(root, args.frames, size)
             for clients, rate in rows:
-                table.add_row(label, str(clients), f"{rate:.0f}", f"{rate / TARGET_PER_S:.2f}",
-                              f"{1000 * clients / rate:.1f}", f"{kib:.0f}")
+                table.add_row(label, str(clients), f"{rate.per_s:.0f}", f"{rate.per_s / TARGET_PER_S:.2f}",
+                              f"{1000 * clients / rate.per_s:.1f}", f"{rate.cpu_ms:.2f}", f"{kib:.0f}")
     finally:
         for root in roots.values():
             shutil.rmtree(root, ignore_errors=True)

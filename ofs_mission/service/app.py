@@ -41,6 +41,11 @@ class ServiceState:
         self.auto_jobs = AutoJobs(self.store, self.jobs, enabled=config.auto_jobs,
                                   quality_params=config.auto_quality_params)
 
+    def cached_mission(self, survey_id: str) -> Mission | None:
+        """The survey's mission if it was read before (no I/O: the event loop may call it), else None."""
+        with self._lock:
+            return self._missions.get(survey_id)
+
     def mission(self, survey_id: str) -> Mission:
         """The survey's mission (missions never change, so each is read once); 404 if unknown."""
         with self._lock:
@@ -60,14 +65,18 @@ def state_of(request: Request) -> ServiceState:
     return request.app.state.ofs  # type: ignore[no-any-return]
 
 
-def require_token(request: Request) -> None:
-    """Dependency: a valid ``Authorization: Bearer`` token, compared in constant time, or 401."""
+async def require_token(request: Request) -> None:
+    """Dependency: a valid ``Authorization: Bearer`` token, compared in constant time, or 401.
+
+    ``async`` because it only compares bytes: FastAPI would send a plain function to the thread pool,
+    one thread hop per request.
+    """
     offered = bearer_from_header(request.headers.get("authorization"))
     if not token_matches(state_of(request).token, offered):
         raise HTTPException(401, "missing or wrong bearer token", headers={"WWW-Authenticate": "Bearer"})
 
 
-def require_token_or_cookie(request: Request) -> None:
+async def require_token_or_cookie(request: Request) -> None:
     """Dependency for pages a browser opens: the bearer header or the status page's cookie, or 401."""
     offered = bearer_from_header(request.headers.get("authorization")) or request.cookies.get(COOKIE_NAME)
     if not token_matches(state_of(request).token, offered):
@@ -92,8 +101,8 @@ def create_app(config: ServiceConfig) -> FastAPI:
     app.state.ofs = state
     secured = [Depends(require_token)]
     _add_docs(app)
+    app.include_router(routes_captures.router, prefix=f"/{API_VERSION}", dependencies=secured)  # first: uploads
     app.include_router(routes_surveys.router, prefix=f"/{API_VERSION}", dependencies=secured)
-    app.include_router(routes_captures.router, prefix=f"/{API_VERSION}", dependencies=secured)
     app.include_router(routes_assess.router, prefix=f"/{API_VERSION}", dependencies=secured)
     app.include_router(status_page.router)
 

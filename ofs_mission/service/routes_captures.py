@@ -41,7 +41,7 @@ UPLOAD_DOC = {"requestBody": {"required": True, "content": {"multipart/form-data
 async def upload_capture(survey_id: str, request: Request) -> JSONResponse:
     """Store one frame and its record durably (temp file, fsync, rename, then the row)."""
     state = state_of(request)
-    mission = await run_in_threadpool(state.mission, survey_id)
+    mission = state.cached_mission(survey_id) or await run_in_threadpool(state.mission, survey_id)
     ctype = request.headers.get("content-type", "")
     if not ctype.lower().startswith("multipart/form-data"):
         raise HTTPException(415, f"upload must be multipart/form-data, got {ctype or 'no content type'!r}")
@@ -62,6 +62,16 @@ async def upload_capture(survey_id: str, request: Request) -> JSONResponse:
         data = await frame.read()
     finally:
         await form.close()
+    return await run_in_threadpool(_store, state, survey_id, mission, metadata_text, content_type, data)
+
+
+def _store(state: Any, survey_id: str, mission: Any, metadata_text: str, content_type: str,
+           data: bytes) -> JSONResponse:
+    """Check, hash and durably store one upload, then start the job its sortie's last frame calls for.
+
+    One thread-pool call for all of it: the checks are cheap, hashing releases the GIL, the store waits
+    for its batch's fsyncs.
+    """
     record = _record(metadata_text, mission)
     _check_image(content_type, data)
     sha = hashlib.sha256(data).hexdigest()
@@ -69,12 +79,10 @@ async def upload_capture(survey_id: str, request: Request) -> JSONResponse:
         raise HTTPException(422, f"capture {record.id!r}: sha256 in the metadata does not match the frame "
                                  "(damaged in transit?)")
     meta, meta_hash = canonical_metadata(record, sha)
-    stored, created = await run_in_threadpool(
-        state.store.add_capture, survey_id, record.id, record.sortie, record.leg, sha, meta_hash, meta,
-        data, content_type, IMAGE_TYPES[content_type])
+    stored, created = state.store.add_capture(survey_id, record.id, record.sortie, record.leg, sha, meta_hash,
+                                              meta, data, content_type, IMAGE_TYPES[content_type])
     if created:
-        await run_in_threadpool(state.auto_jobs.on_capture, survey_id, mission, record.sortie, record.leg,
-                                record.photo_index)
+        state.auto_jobs.on_capture(survey_id, mission, record.sortie, record.leg, record.photo_index)
         return JSONResponse({"status": "stored", "capture": stored.to_dict()}, status_code=201)
     if stored.sha256 == sha and stored.meta_hash == meta_hash:
         return JSONResponse({"status": "already stored", "capture": stored.to_dict()}, status_code=200)

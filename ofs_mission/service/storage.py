@@ -1,7 +1,9 @@
 """SQLite rows plus a durable file store under ``DIR/surveys/<id>/``.
 
 A frame is written to a temp file, fsynced, renamed to a server-chosen name (its SHA-256), the
-directory fsynced, and only then its row committed. A process killed at any point therefore leaves
+directory fsynced, and only then its row committed; the last two are shared by the uploads that arrive
+together (``commits.py``: one directory fsync and one SQLite commit per batch, each upload answered only
+once its batch is durable). A process killed at any point therefore leaves
 either no capture row (and at worst an unreferenced file or a temp file, removed at the next start)
 or a whole one. No client-supplied string is ever used as a path. Frames are shared by hash between
 capture ids; a file is unlinked only when no row and no in-flight request refers to it. Everything
@@ -25,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from ofs_mission.fileio import atomic_write_bytes, atomic_write_text
+from ofs_mission.service.commits import GroupCommit
 
 log = logging.getLogger(__name__)
 SERVER_ID = re.compile(r"^[0-9a-f]{12}$")
@@ -42,6 +45,7 @@ CREATE TABLE IF NOT EXISTS jobs (
   id TEXT PRIMARY KEY, survey_id TEXT NOT NULL, kind TEXT NOT NULL, params_json TEXT NOT NULL,
   state TEXT NOT NULL, created_at REAL NOT NULL, started_at REAL, finished_at REAL,
   result_json TEXT, error TEXT);
+CREATE INDEX IF NOT EXISTS captures_by_sortie ON captures (survey_id, sortie);
 """
 
 
@@ -81,20 +85,20 @@ class Store:
         self.surveys_dir = self.data_dir / "surveys"
         private_dir(self.data_dir)
         private_dir(self.surveys_dir)
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # the reading connection and the in-flight frames below
         self._pending: dict[tuple[str, str], int] = {}  # (survey, stored name) → requests storing it now
         db_path = self.data_dir / "ofs.db"
         os.close(os.open(db_path, os.O_WRONLY | os.O_CREAT, 0o600))  # SQLite gives its WAL and -shm this mode
+        self._writer = GroupCommit(db_path, _SCHEMA)  # every write, durable when it returns
         self._db = sqlite3.connect(db_path, check_same_thread=False, isolation_level=None)
-        self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.execute("PRAGMA synchronous=FULL")
-        self._db.executescript(_SCHEMA)
+        self._db.execute("PRAGMA query_only=ON")  # reads only: WAL readers never wait for the writer's fsyncs
         for path in (db_path, *(db_path.with_name(db_path.name + end) for end in ("-wal", "-shm"))):
             if path.exists() and _tighten(path, 0o600):  # a database made by an older version
                 log.warning("%s was readable by other users; made it 0600", path)
 
     def close(self) -> None:
-        """Close the database connection."""
+        """Commit what is queued and close both database connections."""
+        self._writer.close()
         with self._lock:
             self._db.close()
 
@@ -113,9 +117,8 @@ class Store:
         private_dir(folder)
         private_dir(folder / "frames")
         atomic_write_text(folder / "mission.json", text, mode=0o600)
-        with self._lock:
-            self._db.execute("INSERT INTO surveys VALUES (?, ?, ?, ?)",
-                             (survey_id, name, time.time(), json.dumps(request)))
+        self._writer.write("INSERT INTO surveys VALUES (?, ?, ?, ?)",
+                           (survey_id, name, time.time(), json.dumps(request)))
         return survey_id
 
     def survey_row(self, survey_id: str) -> dict[str, Any] | None:
@@ -188,20 +191,20 @@ class Store:
         if existing is not None:
             return existing, False
         stored_name = sha256 + suffix
-        target = self.survey_dir(survey_id) / "frames" / stored_name
+        frames = self.survey_dir(survey_id) / "frames"
         key = (survey_id, stored_name)
         with self._lock:  # from here until the row is in (or given up) nobody may unlink the shared file
             self._pending[key] = self._pending.get(key, 0) + 1
         try:
-            if not target.exists():
-                durable_write(target, data)
+            if not (frames / stored_name).exists():
+                durable_write(frames / stored_name, data, fsync_dir=False)  # the commit fsyncs the folder
             now = time.time()
+            written = self._writer.write(
+                "INSERT INTO captures (survey_id, capture_id, sortie, leg, sha256, meta_hash, meta_json, "
+                "stored_name, size_bytes, content_type, received_at) VALUES (?,?,?,?,?,?,?,?,?,?,?)",
+                (survey_id, capture_id, sortie, leg, sha256, meta_hash, json.dumps(metadata), stored_name,
+                 len(data), content_type, now), sync_dir=frames)
             with self._lock:
-                cursor = self._db.execute(
-                    "INSERT INTO captures (survey_id, capture_id, sortie, leg, sha256, meta_hash, meta_json, "
-                    "stored_name, size_bytes, content_type, received_at) VALUES (?,?,?,?,?,?,?,?,?,?,?)",
-                    (survey_id, capture_id, sortie, leg, sha256, meta_hash, json.dumps(metadata),
-                     stored_name, len(data), content_type, now))
                 self._release(key)
         except BaseException as exc:  # lost the race for this id (IntegrityError) or failed to write
             self._drop_if_unreferenced(key)
@@ -209,7 +212,7 @@ class Store:
             if winner is None:
                 raise
             return winner, False
-        return StoredCapture(seq=int(cursor.lastrowid or 0), capture_id=capture_id, sortie=sortie, leg=leg,
+        return StoredCapture(seq=written.lastrowid, capture_id=capture_id, sortie=sortie, leg=leg,
                              sha256=sha256, meta_hash=meta_hash, metadata=metadata, stored_name=stored_name,
                              size_bytes=len(data), content_type=content_type, received_at=now), True
 
@@ -235,19 +238,17 @@ class Store:
     def add_job(self, survey_id: str, kind: str, params: dict[str, Any]) -> str:
         """A queued job row; returns its new id."""
         job_id = new_id()
-        with self._lock:
-            self._db.execute("INSERT INTO jobs (id, survey_id, kind, params_json, state, created_at) "
-                             "VALUES (?, ?, ?, ?, 'queued', ?)", (job_id, survey_id, kind, json.dumps(params),
-                                                                 time.time()))
+        self._writer.write("INSERT INTO jobs (id, survey_id, kind, params_json, state, created_at) "
+                           "VALUES (?, ?, ?, ?, 'queued', ?)",
+                           (job_id, survey_id, kind, json.dumps(params), time.time()))
         return job_id
 
     def set_job(self, job_id: str, state: str, result: dict[str, Any] | None = None,
                 error: str | None = None) -> None:
         """Move a job to ``state`` (running, done, failed) with its result or error."""
         column = "started_at" if state == "running" else "finished_at"
-        with self._lock:
-            self._db.execute(f"UPDATE jobs SET state = ?, {column} = ?, result_json = ?, error = ? WHERE id = ?",
-                             (state, time.time(), None if result is None else json.dumps(result), error, job_id))
+        self._writer.write(f"UPDATE jobs SET state = ?, {column} = ?, result_json = ?, error = ? WHERE id = ?",
+                           (state, time.time(), None if result is None else json.dumps(result), error, job_id))
 
     def get_job(self, job_id: str) -> dict[str, Any] | None:
         """One job by id, or None."""
@@ -282,9 +283,9 @@ class Store:
         counts = {"orphan_surveys": 0, "temp_files": 0, "orphan_files": 0, "missing_rows": 0, "interrupted_jobs": 0}
         with self._lock:
             rows = self._db.execute("SELECT seq, survey_id, stored_name FROM captures").fetchall()
-            cursor = self._db.execute("UPDATE jobs SET state = 'failed', error = 'interrupted by a restart', "
-                                      "finished_at = ? WHERE state IN ('queued', 'running')", (time.time(),))
-            counts["interrupted_jobs"] = cursor.rowcount
+        counts["interrupted_jobs"] = self._writer.write(
+            "UPDATE jobs SET state = 'failed', error = 'interrupted by a restart', finished_at = ? "
+            "WHERE state IN ('queued', 'running')", (time.time(),)).rowcount
         referenced = {(survey, name) for _, survey, name in rows}
         with self._lock:
             known = {r[0] for r in self._db.execute("SELECT id FROM surveys").fetchall()}
@@ -306,8 +307,7 @@ class Store:
                 log.warning("%s: %d files or folders were open to other users; made them private", folder, loose)
         for seq, survey, name in rows:
             if not (self.surveys_dir / survey / "frames" / name).is_file():
-                with self._lock:
-                    self._db.execute("DELETE FROM captures WHERE seq = ?", (seq,))
+                self._writer.write("DELETE FROM captures WHERE seq = ?", (seq,))
                 counts["missing_rows"] += 1
         if any(counts.values()):
             log.warning("start-up recovery: %s", counts)
@@ -329,9 +329,9 @@ def _tighten(path: Path, mode: int) -> bool:
     return False
 
 
-def durable_write(path: Path, data: bytes) -> None:
-    """Temp file in the same directory, fsync, rename, fsync the directory (frames are private: 0600)."""
-    atomic_write_bytes(path, data, mode=0o600, fsync_dir=True)
+def durable_write(path: Path, data: bytes, fsync_dir: bool = True) -> None:
+    """Temp file in the same directory, fsync, rename, fsync the directory unless the caller will (0600)."""
+    atomic_write_bytes(path, data, mode=0o600, fsync_dir=fsync_dir)
 
 
 def _capture(row: tuple) -> StoredCapture:
