@@ -1,9 +1,11 @@
 """Overlapping chunks by capture footprint (the paper's SLRF layout).
 
 Footprint centres are split by recursive bisection along the longer axis into disjoint *cores* of at
-most ``core_share`` × ``chunk_images`` images. Each chunk is its core plus the nearest outside images
-whose footprint centres lie within ``margin_m`` of the core's box, up to ``chunk_images`` in all, so
-neighbouring chunks share images (what the Sim(3) alignment stands on).
+most ``chunk_images`` / (1 + ``overlap``) images. Each chunk is its core plus the nearest outside images
+whose footprint centres lie within ``margin_m`` of the core's box, at most ``overlap`` × the core (at
+least ``min_shared``), so neighbouring chunks share images (what the Sim(3) alignment stands on) while
+the images solved over all chunks stay a fixed multiple of the survey (filling every chunk up to the cap
+made that 1.5–1.9 × at 384–668 images, and the chunk stage superlinear).
 """
 
 from __future__ import annotations
@@ -29,14 +31,14 @@ class Chunk:
 
 
 def split_chunks(centres_xy: np.ndarray, chunk_images: int, margin_m: float,
-                 core_share: float = 0.7) -> list[Chunk]:
+                 overlap: float = 0.3, min_shared: int = 12) -> list[Chunk]:
     """Chunks over the footprint centres ``centres_xy`` (N, 2); one chunk when everything fits."""
     n = len(centres_xy)
     if chunk_images < 3:
         raise ReconstructionError(f"--chunk-images must be at least 3, got {chunk_images}")
     if n <= chunk_images:
         return [Chunk(id=0, images=tuple(range(n)), core=tuple(range(n)))]
-    cap = max(2, int(chunk_images * core_share))
+    cap = max(2, min(int(chunk_images / (1.0 + overlap)), chunk_images - min_shared))
     cores = _bisect(np.arange(n), centres_xy, cap)
     chunks = []
     for cid, core in enumerate(cores):
@@ -44,7 +46,7 @@ def split_chunks(centres_xy: np.ndarray, chunk_images: int, margin_m: float,
         gap = np.linalg.norm(np.maximum(0.0, np.maximum(lo - centres_xy, centres_xy - hi)), axis=1)
         gap[core] = np.inf
         extra = [int(i) for i in np.argsort(gap, kind="stable") if gap[i] <= margin_m]
-        extra = extra[:chunk_images - len(core)]
+        extra = extra[:min(chunk_images - len(core), max(min_shared, int(round(overlap * len(core)))))]
         chunks.append(Chunk(id=cid, images=tuple(int(i) for i in core) + tuple(extra),
                             core=tuple(int(i) for i in core)))
     return chunks

@@ -83,14 +83,24 @@ def model_from_priors(db_path: Path, priors: Sequence[PosePriorENU],
 
 
 def triangulate(rec: pycolmap.Reconstruction, db_path: Path, image_dir: Path, scratch: Path,
-                options: GeometryOptions) -> pycolmap.Reconstruction:
-    """Triangulate every verified track with the model's poses held fixed (points from scratch)."""
+                options: GeometryOptions, *, own_images: bool = False,
+                refinements: int | None = None) -> pycolmap.Reconstruction:
+    """Triangulate every verified track with the model's poses held fixed (points from scratch).
+
+    ``own_images``: load only the model's images from the database (a chunk's copy holds the whole
+    survey; loading it all made every chunk round cost the survey's size). ``refinements``: COLMAP's
+    point-only BA / merge / filter iterations (5 by default). Colours are left to the writers."""
     pipeline = pycolmap.IncrementalPipelineOptions()
     pipeline.num_threads = threads(options)
     pipeline.random_seed = options.seed
     pipeline.ba_refine_focal_length = False
     pipeline.ba_refine_principal_point = False
     pipeline.ba_refine_extra_params = False
+    pipeline.extract_colors = False
+    if own_images:
+        pipeline.image_names = [rec.image(i).name for i in rec.reg_image_ids()]
+    if refinements is not None:
+        pipeline.ba_global_max_refinements = refinements
     scratch.mkdir(parents=True, exist_ok=True)
     return pycolmap.triangulate_points(rec, db_path, image_dir, scratch, clear_points=True, options=pipeline)
 
@@ -109,7 +119,7 @@ def pose_priors(rec: pycolmap.Reconstruction, priors: Sequence[PosePriorENU]) ->
 
 
 def pose_prior_ba(rec: pycolmap.Reconstruction, priors: Sequence[PosePriorENU], options: GeometryOptions,
-                  fixed: set[int] | None = None) -> None:
+                  fixed: set[int] | None = None, function_tolerance: float = 0.0) -> None:
     """One pose-prior bundle adjustment (Cauchy loss, intrinsics fixed); with ``fixed`` image ids a plain
     bundle adjustment in which those poses are constant (they define the frame, priors are not needed)."""
     ba = pycolmap.BundleAdjustmentOptions()
@@ -119,6 +129,7 @@ def pose_prior_ba(rec: pycolmap.Reconstruction, priors: Sequence[PosePriorENU], 
     ba.print_summary = False
     ba.ceres.loss_function_type = pycolmap.LossFunctionType.CAUCHY
     ba.ceres.solver_options.max_num_iterations = options.ba_max_iterations
+    ba.ceres.solver_options.function_tolerance = function_tolerance
     ba.ceres.solver_options.num_threads = threads(options)
     config = pycolmap.BundleAdjustmentConfig()
     for image_id in rec.reg_image_ids():
@@ -146,7 +157,7 @@ def median_move_m(before: dict[str, np.ndarray], after: dict[str, np.ndarray]) -
 
 def refine(rec: pycolmap.Reconstruction, db_path: Path, image_dir: Path, scratch: Path,
            priors: Sequence[PosePriorENU], options: GeometryOptions,
-           max_rounds: int) -> tuple[pycolmap.Reconstruction, list[float]]:
+           max_rounds: int, own_images: bool = False) -> tuple[pycolmap.Reconstruction, list[float]]:
     """Rounds of filter → pose-prior BA → retriangulation until a round moves the median camera by less
     than ``options.ba_converged_m`` (or ``max_rounds``); returns the model and each round's median move.
 
@@ -158,8 +169,9 @@ def refine(rec: pycolmap.Reconstruction, db_path: Path, image_dir: Path, scratch
             break
         before = centres(rec)
         filter_points(rec, options, priors)  # outliers out before they pull on poses
-        pose_prior_ba(rec, priors, options)
-        rec = triangulate(rec, db_path, image_dir, scratch, options)
+        pose_prior_ba(rec, priors, options, function_tolerance=options.ba_function_tolerance)
+        rec = triangulate(rec, db_path, image_dir, scratch, options, own_images=own_images,
+                          refinements=options.tri_refinements)
         moves.append(median_move_m(before, centres(rec)))
         if moves[-1] < options.ba_converged_m:
             break

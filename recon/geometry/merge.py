@@ -55,11 +55,14 @@ def merge_databases(features_db: Path, results: Sequence[ChunkResult], out_db: P
     db = pycolmap.Database.open(out_db)
     added = 0
     try:
+        matched = db.num_matched_image_pairs()
         for result in results:
             if not result.database:
                 continue
             src = pycolmap.Database.open(result.database)
             try:
+                if src.num_matched_image_pairs() <= matched:  # a copy of the features database, nothing new
+                    continue
                 pair_ids, geoms = src.read_two_view_geometries()
                 matches = dict(zip(*src.read_all_matches(), strict=True))
             finally:
@@ -89,7 +92,8 @@ def merge_chunks(chunks: Sequence[Chunk], results: Sequence[ChunkResult], priors
     poses = merged_poses(chunks, models, [p.name for p in priors])
     merge_databases(features_db, results, out_db)
     rec = ops.model_from_priors(out_db, priors, poses)
-    rec = ops.triangulate(rec, out_db, image_dir, work / "merge_scratch", options)
+    passes = 1 if options.merge_ba_rounds else options.tri_refinements  # a BA round follows: one pass is enough
+    rec = ops.triangulate(rec, out_db, image_dir, work / "merge_scratch", options, refinements=passes)
     # joint refinement across the chunk seams, which also spreads the datum over every image's prior
     rec, _ = ops.refine(rec, out_db, image_dir, work / "merge_scratch", priors, options, options.merge_ba_rounds)
     ops.filter_points(rec, options, priors)

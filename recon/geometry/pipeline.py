@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,7 +42,7 @@ def plan_chunks(priors: list[PosePriorENU], options: GeometryOptions) -> tuple[l
     centres = np.array([[p.centroid.x, p.centroid.y] for p in polys])
     widths = [np.sqrt(p.area) for p in polys]
     margin = options.chunk_margin_m if options.chunk_margin_m is not None else 0.5 * float(np.median(widths))
-    return split_chunks(centres, options.chunk_images, margin), pairs
+    return split_chunks(centres, options.chunk_images, margin, options.chunk_overlap), pairs
 
 
 def chunk_jobs(chunks: list[Chunk], pairs: list[tuple[int, int]], priors: list[PosePriorENU], image_dir: Path,
@@ -73,31 +74,23 @@ def run_geometry(captures_dir: str | Path, out_dir: str | Path, options: Geometr
         check_checkpoint(checkpoint)
     priors = priors_from_manifest(inputs.manifest, options.gnss_sigma_m, options.height_sigma_m)
     timings: dict[str, float] = {}
+    cpu: dict[str, float] = {}  # CPU-s of this process per stage (Ray chunk jobs: in their workers)
     with staged_output(out_dir) as stage:
         work = stage / "work"
         work.mkdir()
-        t = time.perf_counter()
-        tick("pairs + chunks", 0, 1)
-        chunks, pairs = plan_chunks(priors, options)
-        timings["pairs"] = time.perf_counter() - t
-        tick("pairs + chunks", 1, 1)
+        with _stage("pairs", "pairs + chunks", tick, timings, cpu):
+            chunks, pairs = plan_chunks(priors, options)
         features_db = work / "features.db"
-        t = time.perf_counter()
-        tick("features (SIFT)", 0, 1)
-        if backend == "colmap":
-            ops.quiet()
-            ops.extract_features(features_db, inputs.image_dir, priors, options)
-        timings["features"] = time.perf_counter() - t
-        tick("features (SIFT)", 1, 1)
+        with _stage("features", "features (SIFT)", tick, timings, cpu):
+            if backend == "colmap":
+                ops.quiet()
+                ops.extract_features(features_db, inputs.image_dir, priors, options)
         if backend == "colmap":  # every pair once: chunks that share images then skip what is matched
-            t = time.perf_counter()
-            tick("matching", 0, 1)
-            ops.match_pairs(features_db, [(priors[a].name, priors[b].name) for a, b in pairs], work / "pairs.txt",
-                            options)
-            timings["matching"] = time.perf_counter() - t
-            tick("matching", 1, 1)
+            with _stage("matching", "matching", tick, timings, cpu):
+                ops.match_pairs(features_db, [(priors[a].name, priors[b].name) for a, b in pairs],
+                                work / "pairs.txt", options)
         jobs = chunk_jobs(chunks, pairs, priors, inputs.image_dir, features_db, work, options, backend, checkpoint)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         done = [0]
 
         def chunk_done(_: ChunkResult) -> None:
@@ -106,20 +99,26 @@ def run_geometry(captures_dir: str | Path, out_dir: str | Path, options: Geometr
 
         tick("chunks", 0, len(jobs))
         results = run_jobs(solve_chunk, jobs, ray_address, cpus_per_job=ops.threads(options), on_done=chunk_done)
-        timings["chunks"] = time.perf_counter() - t
-        t = time.perf_counter()
-        tick("merge", 0, 1)
-        rec, sims, confidence = _merge(backend, chunks, results, priors, features_db, inputs.image_dir, work,
-                                       stage, options)
-        timings["merge"] = time.perf_counter() - t
-        tick("merge", 1, 1)
-        t = time.perf_counter()
+        timings["chunks"], cpu["chunks"] = time.perf_counter() - t, time.process_time() - c
+        with _stage("merge", "merge", tick, timings, cpu):
+            rec, sims, confidence = _merge(backend, chunks, results, priors, features_db, inputs.image_dir, work,
+                                           stage, options)
         tick("write", 0, 1)
         doc = write_outputs(stage, rec, inputs, priors, chunks, results, sims, pairs, options,
-                            geometry_backend, timings, t, confidence)
+                            geometry_backend, timings, time.perf_counter(), confidence, cpu)
         tick("write", 1, 1)
         shutil.rmtree(work)
     return GeometryRun(out_dir=Path(out_dir), doc=doc)
+
+
+@contextmanager
+def _stage(key: str, label: str, tick: Progress, wall: dict[str, float], cpu: dict[str, float]) -> Iterator[None]:
+    """Progress ticks around a stage; its wall and process CPU seconds go into ``wall`` / ``cpu``."""
+    tick(label, 0, 1)
+    t, c = time.perf_counter(), time.process_time()
+    yield
+    wall[key], cpu[key] = time.perf_counter() - t, time.process_time() - c
+    tick(label, 1, 1)
 
 
 def _merge(backend: str, chunks: list[Chunk], results: list[ChunkResult], priors: list[PosePriorENU],

@@ -72,8 +72,10 @@ def write_outputs(stage: Path, rec: pycolmap.Reconstruction, inputs: CaptureInpu
                   priors: Sequence[PosePriorENU], chunks: Sequence[Chunk], results: Sequence[ChunkResult],
                   sims: Sequence[Sim3], pairs: Sequence[tuple[int, int]], options: GeometryOptions,
                   backend: GeometryBackend, timings: dict[str, float], t0: float,
-                  confidence: dict[int, float] | None = None) -> dict[str, Any]:
+                  confidence: dict[int, float] | None = None,
+                  cpu: dict[str, float] | None = None) -> dict[str, Any]:
     """Write the model, the PLY, the picture and ``geometry.json`` into ``stage``; returns the JSON doc."""
+    cpu0 = time.process_time()
     sparse = stage / "sparse" / "0"
     sparse.mkdir(parents=True)
     try:
@@ -86,6 +88,7 @@ def write_outputs(stage: Path, rec: pycolmap.Reconstruction, inputs: CaptureInpu
     images = image_entries(rec, priors, chunks)
     plot_geometry(stage / "geometry.png", table, priors)
     timings["write"] = time.perf_counter() - t0
+    cpu = {**(cpu or {}), "write": time.process_time() - cpu0}
     names = [p.name for p in priors]
     origin = inputs.manifest.origin
     doc = {
@@ -106,6 +109,7 @@ def write_outputs(stage: Path, rec: pycolmap.Reconstruction, inputs: CaptureInpu
         "registered": sum(e["registered"] for e in images), "image_count": len(images),
         "points": points_summary(table),
         "timings_s": {k: round(v, 3) for k, v in timings.items()},
+        "cpu_s": {k: round(v, 3) for k, v in cpu.items()},  # this process; Ray chunk jobs count in chunks[].stats
         "outputs": {"model": "sparse/0", "points": "points.ply", "picture": "geometry.png",
                     "database": "database.db" if (stage / "database.db").exists() else None},
     }

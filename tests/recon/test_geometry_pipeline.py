@@ -129,7 +129,9 @@ def test_chunks_overlap_and_merge_by_sim3(world, chunked):
     assert len(chunks) >= 2 and all(len(c["images"]) <= 30 for c in chunks)
     cores = [set(c["core"]) for c in chunks]
     assert sum(map(len, cores)) == len(set().union(*cores)) == doc["image_count"]  # cores partition
-    for c in chunks[1:]:
+    aligned = [c for c in chunks if c["sim3"]["correspondences"] > 0]  # all but the reference (largest) chunk
+    assert len(aligned) == len(chunks) - 1
+    for c in aligned:
         assert c["sim3"]["inliers"] >= 20
         assert abs(c["sim3"]["scale"] - 1.0) < 0.03 and np.linalg.norm(c["sim3"]["translation_m"]) < 5.0
     rec = pycolmap.Reconstruction(out / "sparse" / "0")

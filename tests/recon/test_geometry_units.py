@@ -68,6 +68,9 @@ def test_chunks_respect_the_cap_share_images_and_partition_the_cores():
     shared = {(a.id, b.id): len(set(a.images) & set(b.images)) for a in chunks for b in chunks if a.id < b.id}
     order = chain_order({k: v for k, v in shared.items() if v}, [len(c.images) for c in chunks])
     assert [p for _, p in order].count(None) == 1  # every chunk is linked to the first through shared images
+    for c in chunks:  # neighbours add at most 30 % of the core (at least 12), so slots stay ∝ images
+        assert 12 <= len(c.images) - len(c.core) <= max(12, round(0.3 * len(c.core)))
+    assert sum(len(c.images) for c in chunks) <= 1.3 * 500 + 12 * len(chunks)
     assert split_chunks(xy[:50], 120, 25.0)[0].images == tuple(range(50))
     with pytest.raises(ReconstructionError):
         split_chunks(xy, 2, 10.0)
