@@ -14,7 +14,8 @@ images per chunk, BA stopping at a 1e-4 relative cost decrease); 152 images end 
 (features 0.29, matching 0.14, chunk 0.08 CPU-s per image). Whole route ≈ 0.52 / 0.62 / 0.72 CPU-s per
 image at 152 / 384 / 668 (was ≈ 0.55 / 0.81 / 0.88). This script at load 3.6–8.8, 11:45–12:02: 152 images
 79 CPU-s (0.52 / image), 384: 208 (0.54), 668: 398 (0.60; wall 422 s at that load; the quiet run before
-the changes: 481 CPU-s, 386 s). README "Geometry between flights" has the tables.
+the changes: 481 CPU-s, 386 s). Idle machine (load 0.3–1.8, 12:08–12:17): 152 images 39 s wall / 70 CPU-s,
+384: 122 / 204, 668: 243 / 394 (0.26 / 0.32 / 0.36 wall s per image). README "Geometry between flights" has the tables.
 
     nice -n 10 .venv/bin/python benchmarks/bench_geometry.py [--areas 40,130,200] [--width 640]
 """
