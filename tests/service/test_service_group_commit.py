@@ -49,10 +49,7 @@ def _one_then_a_batch(monkeypatch, store: Store, first, rest) -> list:  # type: 
     results: list = [None] * len(calls)
 
     def one(k: int) -> None:
-        try:
-            results[k] = calls[k]()
-        except Exception as exc:  # noqa: BLE001 - the test looks at what each caller got
-            results[k] = exc
+        results[k] = _outcome(calls[k])
 
     threads = [threading.Thread(target=one, args=(k,)) for k in range(len(calls))]
     threads[0].start()
@@ -65,14 +62,19 @@ def _one_then_a_batch(monkeypatch, store: Store, first, rest) -> list:  # type: 
     return results
 
 
+def _outcome(call):  # type: ignore[no-untyped-def]
+    """What one caller got: its result, or the exception it raised."""
+    try:
+        return call()
+    except Exception as exc:  # noqa: BLE001 - the test looks at what each caller got
+        return exc
+
+
 def _in_threads(calls) -> list:  # type: ignore[no-untyped-def]
     results: list = [None] * len(calls)
 
     def one(k: int) -> None:
-        try:
-            results[k] = calls[k]()
-        except Exception as exc:  # noqa: BLE001 - the test looks at what each caller got
-            results[k] = exc
+        results[k] = _outcome(calls[k])
 
     threads = [threading.Thread(target=one, args=(k,)) for k in range(len(calls))]
     for t in threads:
