@@ -41,22 +41,12 @@ print(json.dumps({"wall_s": time.perf_counter() - t, "cpu_s": u.ru_utime + u.ru_
 
 def mission_file(scene_dir: Path, area_m: float, path: Path) -> Path:
     """The survey mission ``geometry_data.survey`` rendered (same central square, same settings)."""
-    import numpy as np
+    from geometry_data import central_survey
 
-    from ofs_mission.geo.area import load_area
-    from ofs_mission.geo.camera import load_camera
     from ofs_mission.mission import save_mission
-    from ofs_mission.settings import PlanSettings
     from ofs_mission.sitl.scene.io import load_scene
-    from ofs_mission.survey import plan_survey
 
-    scene = load_scene(scene_dir)
-    area = scene.area_geojson()
-    x0, y0, x1, y1 = scene.extent_m
-    cx, cy, h = (x0 + x1) / 2, (y0 + y1) / 2, area_m / 2
-    ring = np.array([[cx - h, cy - h], [cx + h, cy - h], [cx + h, cy + h], [cx - h, cy + h], [cx - h, cy - h]])
-    area["geometry"]["coordinates"] = [[[float(a), float(b)] for a, b in scene.frame.to_wgs84_array(ring)]]
-    save_mission(plan_survey(load_area(area), load_camera("mini4pro"), PlanSettings(altitude_m=60.0)), path)
+    save_mission(central_survey(load_scene(scene_dir), area_m), path)
     return path
 
 

@@ -16,14 +16,10 @@ CACHE = Path(os.environ.get("OFS_BENCH_CACHE", Path(tempfile.gettempdir()) / "of
 def survey(seed: int, preset: str, size_m: float, area_m: float, width: int, altitude_m: float = 60.0,
            cache: Path = CACHE) -> tuple[Path, Path]:
     """(scene dir, capture dir) of one seeded survey, rendered once."""
-    from ofs_mission.geo.area import load_area
-    from ofs_mission.geo.camera import load_camera
-    from ofs_mission.settings import PlanSettings
     from ofs_mission.sitl.capture.shots import shots_from_mission
     from ofs_mission.sitl.capture.simulate import CaptureOptions, simulate_captures
     from ofs_mission.sitl.scene.io import load_scene, write_scene
     from ofs_mission.sitl.scene.world import generate_scene
-    from ofs_mission.survey import plan_survey
 
     root = cache / f"{preset}-s{seed}-{size_m:g}m"
     scene_dir = root / "scene"
@@ -33,14 +29,24 @@ def survey(seed: int, preset: str, size_m: float, area_m: float, width: int, alt
     cap = root / f"cap-a{area_m:g}-w{width}-h{altitude_m:g}"
     if not (cap / "captures.json").exists():
         scene = load_scene(scene_dir)
-        area = scene.area_geojson()
-        x0, y0, x1, y1 = scene.extent_m
-        cx, cy, h = (x0 + x1) / 2, (y0 + y1) / 2, area_m / 2
-        import numpy as np
-
-        ring = np.array([[cx - h, cy - h], [cx + h, cy - h], [cx + h, cy + h], [cx - h, cy + h], [cx - h, cy - h]])
-        area["geometry"]["coordinates"] = [[[float(a), float(b)] for a, b in scene.frame.to_wgs84_array(ring)]]
-        mission = plan_survey(load_area(area), load_camera("mini4pro"), PlanSettings(altitude_m=altitude_m))
+        mission = central_survey(scene, area_m, altitude_m)
         simulate_captures(mission, scene, shots_from_mission(mission), cap,
                           CaptureOptions(width_px=width, truth_maps=False, seed=seed))
     return scene_dir, cap
+
+
+def central_survey(scene, area_m: float, altitude_m: float = 60.0):  # type: ignore[no-untyped-def]
+    """The Mini 4 Pro survey (nadir + 4 obliques) planned over the scene's central ``area_m`` square."""
+    import numpy as np
+
+    from ofs_mission.geo.area import load_area
+    from ofs_mission.geo.camera import load_camera
+    from ofs_mission.settings import PlanSettings
+    from ofs_mission.survey import plan_survey
+
+    area = scene.area_geojson()
+    x0, y0, x1, y1 = scene.extent_m
+    cx, cy, h = (x0 + x1) / 2, (y0 + y1) / 2, area_m / 2
+    ring = np.array([[cx - h, cy - h], [cx + h, cy - h], [cx + h, cy + h], [cx - h, cy + h], [cx - h, cy - h]])
+    area["geometry"]["coordinates"] = [[[float(a), float(b)] for a, b in scene.frame.to_wgs84_array(ring)]]
+    return plan_survey(load_area(area), load_camera("mini4pro"), PlanSettings(altitude_m=altitude_m))

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
-from ofs_mission.cli.options import FINITE_FLOAT, json_option, output_dir_option
+from ofs_mission.cli.options import json_option, output_dir_option, reacq_limit_options
+
+if TYPE_CHECKING:
+    from ofs_mission.reacq.config import ReacqLimits
 
 
 @click.command("assess")
@@ -17,32 +21,22 @@ from ofs_mission.cli.options import FINITE_FLOAT, json_option, output_dir_option
 @click.option("--camera", default=None, help="Camera of the reacquisition flight (default: the survey's).")
 @click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
               help="Quality Predictor checkpoint (default: the bundled model).")
-@click.option("--targets", "n_targets", type=int, default=24, show_default=True, help="Number of targets.")
-@click.option("--max-images", type=int, default=150, show_default=True)
-@click.option("--max-path-m", type=FINITE_FLOAT, default=2500.0, show_default=True)
-@click.option("--max-time-s", type=FINITE_FLOAT, default=1500.0, show_default=True)
-@click.option("--min-height-m", type=FINITE_FLOAT, default=15.0, show_default=True,
-              help="Lowest strip height above home.")
-@click.option("--max-height-m", type=FINITE_FLOAT, default=120.0, show_default=True)
+@reacq_limit_options
 @click.option("--max-features", type=int, default=2048, show_default=True, help="SIFT features per image.")
 @click.option("--chunk-images", type=int, default=250, show_default=True, help="Most images per geometry chunk.")
 @click.option("--no-occlusion", is_flag=True, help="Plan without ray casting against the surface.")
 @click.option("--force", is_flag=True, help="Replace an earlier assessment in OUT.")
 @output_dir_option
 @json_option
-def command(captures_dir: str, mission_file: str, camera: str | None, model_path: str | None, n_targets: int,
-            max_images: int, max_path_m: float, max_time_s: float, min_height_m: float, max_height_m: float,
-            max_features: int, chunk_images: int, no_occlusion: bool, force: bool, output_dir: str,
+def command(captures_dir: str, mission_file: str, camera: str | None, model_path: str | None,
+            limits: ReacqLimits, max_features: int, chunk_images: int, no_occlusion: bool, force: bool, output_dir: str,
             as_json: bool) -> None:
     """Assess the frames that have arrived in CAPTURES_DIR and plan reacquisition strips for the worst regions."""
     from ofs_mission.assess.options import AssessOptions
     from ofs_mission.assess.pipeline import run_assessment
     from ofs_mission.cli.recon_progress import stage_progress
-    from ofs_mission.reacq.config import ReacqLimits
     from ofs_mission.recon.geometry.options import GeometryOptions
 
-    limits = ReacqLimits(max_images=max_images, max_path_m=max_path_m, max_time_s=max_time_s,
-                         min_height_m=min_height_m, max_height_m=max_height_m, n_targets=n_targets)
     options = AssessOptions(limits=limits, camera=camera, model_path=Path(model_path) if model_path else None,
                             geometry=GeometryOptions(max_features=max_features, chunk_images=chunk_images),
                             occlusion=not no_occlusion)

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import click
 
@@ -42,6 +43,32 @@ ceiling_option = click.option(
          "raise it only where you are authorised).",
 )
 force_option = click.option("--force", is_flag=True, help="Replace the results already in OUTPUT.")
+
+_REACQ_LIMIT_OPTIONS = (
+    click.option("--targets", "n_targets", type=int, default=24, show_default=True, help="Number of targets."),
+    click.option("--max-images", type=int, default=150, show_default=True),
+    click.option("--max-path-m", type=FINITE_FLOAT, default=2500.0, show_default=True),
+    click.option("--max-time-s", type=FINITE_FLOAT, default=1500.0, show_default=True),
+    click.option("--min-height-m", type=FINITE_FLOAT, default=15.0, show_default=True,
+                 help="Lowest strip height above home."),
+    click.option("--max-height-m", type=FINITE_FLOAT, default=120.0, show_default=True),
+)
+_REACQ_LIMIT_FIELDS = ("n_targets", "max_images", "max_path_m", "max_time_s", "min_height_m", "max_height_m")
+
+
+def reacq_limit_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """The operator's reacquisition limits (``--targets``, ``--max-images`` …), passed as one ``limits``."""
+
+    @functools.wraps(f)
+    def command(*args: Any, **kwargs: Any) -> Any:
+        from ofs_mission.reacq.config import ReacqLimits
+
+        limits = ReacqLimits(**{name: kwargs.pop(name) for name in _REACQ_LIMIT_FIELDS})
+        return f(*args, limits=limits, **kwargs)
+
+    for option in reversed(_REACQ_LIMIT_OPTIONS):
+        command = option(command)
+    return command
 
 
 

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from ofs_mission.cli.options import FINITE_FLOAT, camera_option, json_option, output_dir_option
+from ofs_mission.cli.options import camera_option, json_option, output_dir_option, reacq_limit_options
 
 if TYPE_CHECKING:
     from ofs_mission.mission import Mission
@@ -22,31 +22,22 @@ if TYPE_CHECKING:
 @click.option("--surface", "surface_file", required=True, type=click.Path(dir_okay=False),
               help="Surface samples with normals (PLY point cloud, ENU metres of the targets' origin).")
 @camera_option
-@click.option("--targets", "n_targets", type=int, default=24, show_default=True, help="Number of targets.")
-@click.option("--max-images", type=int, default=150, show_default=True)
-@click.option("--max-path-m", type=FINITE_FLOAT, default=2500.0, show_default=True)
-@click.option("--max-time-s", type=FINITE_FLOAT, default=1500.0, show_default=True)
-@click.option("--min-height-m", type=FINITE_FLOAT, default=15.0, show_default=True,
-              help="Lowest strip height above home.")
-@click.option("--max-height-m", type=FINITE_FLOAT, default=120.0, show_default=True)
+@reacq_limit_options
 @click.option("--no-occlusion", is_flag=True, help="Skip ray casting against the surface samples.")
 @click.option("--extra-families", is_flag=True,
               help="Also offer strips facing each facade normal (±40°) and the existing views' widest gap "
                    "(not in the paper; benchmarks/eval_reacq.py compares both).")
 @output_dir_option
 @json_option
-def command(targets_file: str, captures_file: str, surface_file: str, camera: str, n_targets: int,
-            max_images: int, max_path_m: float, max_time_s: float, min_height_m: float, max_height_m: float,
+def command(targets_file: str, captures_file: str, surface_file: str, camera: str, limits: ReacqLimits,
             no_occlusion: bool, extra_families: bool, output_dir: str, as_json: bool) -> None:
     """Plan complementary reacquisition strips for the worst regions of TARGETS_FILE (ofs.targets/1)."""
     from ofs_mission.captures import load_captures
     from ofs_mission.geo.camera import load_camera
-    from ofs_mission.reacq.config import ReacqConfig, ReacqLimits
+    from ofs_mission.reacq.config import ReacqConfig
     from ofs_mission.reacq.surface import load_surface
     from ofs_mission.reacq.targets import load_targets
 
-    limits = ReacqLimits(max_images=max_images, max_path_m=max_path_m, max_time_s=max_time_s,
-                         min_height_m=min_height_m, max_height_m=max_height_m, n_targets=n_targets)
     config = ReacqConfig(occlusion="none" if no_occlusion else "splat", extra_families=extra_families)
     inputs = (load_targets(targets_file), load_captures(captures_file), load_surface(surface_file),
               load_camera(camera))
