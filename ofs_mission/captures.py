@@ -10,6 +10,7 @@ Altitudes: ``alt_m`` is GPS altitude above mean sea level; ``alt_rel_m`` is heig
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field, fields
 from datetime import UTC, datetime
 from pathlib import Path
@@ -277,3 +278,8 @@ def _check_intrinsics(where: str, model: Any, width: Any, height: Any,
     _check_finite(where, fx_px=fx, fy_px=fy, cx_px=cx, cy_px=cy)
     if fx <= 0 or fy <= 0:
         raise CaptureFormatError(f"{where}: focal lengths must be positive, got fx={fx}, fy={fy}")
+
+
+def capture_tag(directory: str | Path) -> str:
+    """The image-name prefix ``ofs recon register`` files a capture directory under (without the ``/``)."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", Path(directory).resolve().name) or "new"

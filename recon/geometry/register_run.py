@@ -7,7 +7,6 @@ with the initial survey's names; ``geometry.json`` maps each prefix to its image
 from __future__ import annotations
 
 import json
-import re
 import shutil
 import time
 from collections.abc import Callable
@@ -18,6 +17,7 @@ from typing import Any
 import numpy as np
 import pycolmap
 
+from ofs_mission.captures import capture_tag
 from ofs_mission.errors import ReconstructionError
 from ofs_mission.fileio import atomic_write_text, read_json
 from ofs_mission.geo.frame import LocalFrame
@@ -87,7 +87,7 @@ def run_register(geometry_dir: str | Path, new_dir: str | Path, out_dir: str | P
         raise ReconstructionError("-o must differ from GEOMETRY_DIR (the initial model stays as it is)")
     new_dir = Path(new_dir)
     doc, rec, db_src = load_geometry(geometry_dir)
-    tag = tag or re.sub(r"[^A-Za-z0-9_.-]+", "_", new_dir.resolve().name) or "new"
+    tag = tag or capture_tag(new_dir)
     camera = next(iter(rec.cameras.values()))
     new = new_priors(new_dir, doc, camera, tag, options)
     old_names = [rec.image(i).name for i in rec.reg_image_ids()]

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import json
 import logging
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ofs_mission.captures import capture_tag
+from ofs_mission.fileio import read_json
 from ofs_mission.recon.splat.rasterizer import Camera, SplatError
 
 log = logging.getLogger(__name__)
@@ -146,12 +147,12 @@ def colors_from_views(points: np.ndarray, views: list[SplatView]) -> np.ndarray:
 
 def _image_roots(geometry_dir: Path) -> dict[str, Path]:
     """Model-name prefix → image directory from geometry.json (``ofs recon register`` writes ``<tag>/``)."""
-    try:
-        doc = json.loads((geometry_dir / "geometry.json").read_text(encoding="utf-8"))
-    except (FileNotFoundError, ValueError, OSError):
+    path = geometry_dir / "geometry.json"
+    if not path.exists():  # a bare COLMAP model or a scene directory: no mapping
         return {}
+    doc = read_json(path, SplatError, "geometry description")
     if not isinstance(doc, dict):
-        return {}
+        raise SplatError(f"{path}: not an ofs.geometry/1 document")
     roots = doc.get("image_roots") or ({"": doc["captures"]} if doc.get("captures") else {})
     return {str(k): Path(v).resolve() for k, v in roots.items() if isinstance(v, str) and v}
 
@@ -164,7 +165,7 @@ def _prefix(directory: Path, names: list[str], cameras: dict[str, Camera], roots
         raise SplatError(f"{directory}: geometry.json maps it to several image prefixes ({', '.join(mapped)})")
     if mapped:
         return mapped[0]
-    tag = re.sub(r"[^A-Za-z0-9_.-]+", "_", directory.resolve().name) + "/"
+    tag = capture_tag(directory) + "/"
     hits = [p for p in ("", tag) if any(p + n in cameras for n in names)]
     if len(hits) > 1:
         raise SplatError(f"{directory}: its images match both bare names and {tag}… names in the geometry; "

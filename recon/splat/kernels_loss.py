@@ -18,15 +18,11 @@ os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")
 
 from numba import njit, prange  # noqa: E402
 
-C1, C2 = 0.01**2, 0.03**2
+from ofs_mission.recon.splat.losses import _C1 as C1  # noqa: E402  # the torch loss's constants and window
+from ofs_mission.recon.splat.losses import _C2 as C2  # noqa: E402
+from ofs_mission.recon.splat.losses import _KERNEL  # noqa: E402
+
 FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
-
-
-def window(size: int = 11, sigma: float = 1.5) -> np.ndarray:
-    """The normalised 1-D Gaussian window of the SSIM."""
-    x = np.arange(size, dtype=np.float64) - size // 2
-    g = np.exp(-(x**2) / (2 * sigma**2))
-    return g / g.sum()
 
 
 BAND = 32  # image rows per work item: a band's blurred moments stay in cache between the row and column pass
@@ -133,7 +129,7 @@ def _grad_pass(render: np.ndarray, target: np.ndarray, k: np.ndarray, dmaps: np.
                     grad[y, x, c] = w_l1 * sign - w_ssim * (blur[0, x] + 2.0 * a * blur[1, x] + b * blur[2, x])
 
 
-_WINDOW = window()
+_WINDOW = _KERNEL.numpy()
 
 
 def loss_and_grad(render: np.ndarray, target: np.ndarray, ssim_weight: float, grad: np.ndarray | None) -> float:

@@ -70,45 +70,6 @@ def _unit(means: np.ndarray, i: int, centre: np.ndarray) -> tuple:
     return vx / n, vy / n, vz / n, n
 
 
-@njit(cache=True, parallel=True)
-def sh_forward(coeffs: np.ndarray, means: np.ndarray, centre: np.ndarray, degree: int, rgb: np.ndarray) -> None:
-    """rgb (N, 3) from coeffs (N, ≥(degree+1)², 3)."""
-    k = (degree + 1) ** 2
-    for i in prange(means.shape[0]):
-        b = np.empty(16)
-        x, y, z, _ = _unit(means, i, centre)
-        _bases(x, y, z, degree, b)
-        for ch in range(3):
-            s = 0.5
-            for j in range(k):
-                s += b[j] * coeffs[i, j, ch]
-            rgb[i, ch] = max(s, 0.0)
-
-
-@njit(cache=True, parallel=True)
-def sh_backward(coeffs: np.ndarray, means: np.ndarray, centre: np.ndarray, degree: int, rgb: np.ndarray,
-                g_rgb: np.ndarray, g_coeffs: np.ndarray, g_means: np.ndarray) -> None:
-    """Gradients of ⟨g_rgb, rgb⟩ for the coefficients and (through the view direction) the means."""
-    k = (degree + 1) ** 2
-    for i in prange(means.shape[0]):
-        b, dx, dy, dz = np.empty(16), np.empty(16), np.empty(16), np.empty(16)
-        x, y, z, n = _unit(means, i, centre)
-        _bases(x, y, z, degree, b)
-        _dbases(x, y, z, degree, dx, dy, dz)
-        gx = gy = gz = 0.0
-        for ch in range(3):
-            g = g_rgb[i, ch] if rgb[i, ch] > 0.0 else 0.0
-            for j in range(k):
-                g_coeffs[i, j, ch] = b[j] * g
-                gx += dx[j] * coeffs[i, j, ch] * g
-                gy += dy[j] * coeffs[i, j, ch] * g
-                gz += dz[j] * coeffs[i, j, ch] * g
-        dot = x * gx + y * gy + z * gz
-        g_means[i, 0] = (gx - x * dot) / n
-        g_means[i, 1] = (gy - y * dot) / n
-        g_means[i, 2] = (gz - z * dot) / n
-
-
 @njit(cache=True, inline="always")
 def _higher(rest: np.ndarray, codes: np.ndarray, decoder: np.ndarray, compact: bool, i: int, k: int,
             out: np.ndarray) -> None:

@@ -2,7 +2,7 @@
 
 ``SplatAdam`` is a ``torch.optim.Adam`` (same ``state`` keys ``step``, ``exp_avg``, ``exp_avg_sq``, so
 checkpoints, densification's state surgery and ``load_state_dict`` are unchanged); on contiguous float32 /
-float64 CPU tensors without weight decay, amsgrad or maximize, ``step`` updates each parameter and its two
+float64 CPU parameters without weight decay, amsgrad or maximize, ``step`` updates each parameter and its two
 moments in one pass over the numba threads (torch's own kernel would use torch's threads, which the CPU
 trainer keeps at one), otherwise it is torch's step.
 """
@@ -40,10 +40,10 @@ def _flat(t: torch.Tensor) -> np.ndarray:
     return t.detach().view(-1).numpy()
 
 
-def _numba_ok(p: torch.Tensor, *others: torch.Tensor) -> bool:
-    """Whether ``p`` and its gradient and moments can go through ``adam_step`` (dense, contiguous, CPU, float)."""
-    return p.device.type == "cpu" and p.dtype in (torch.float32, torch.float64) and \
-        all(t.dtype == p.dtype and t.layout == torch.strided and t.is_contiguous() for t in (p, *others))
+def _numba_ok(p: torch.Tensor) -> bool:
+    """Whether parameter ``p`` can go through ``adam_step`` in place (dense, contiguous, CPU, float32/64)."""
+    return p.device.type == "cpu" and p.dtype in (torch.float32, torch.float64) and p.layout == torch.strided \
+        and p.is_contiguous()
 
 
 class SplatAdam(torch.optim.Adam):
@@ -53,7 +53,7 @@ class SplatAdam(torch.optim.Adam):
     def step(self, closure: Callable[[], float] | None = None) -> float | None:  # type: ignore[override]
         """One Adam step; options the numba pass does not implement go through torch's own step."""
         if any(g["weight_decay"] or g["amsgrad"] or g["maximize"] or g.get("capturable") or g.get("differentiable")
-               or torch.is_tensor(g["lr"]) for g in self.param_groups):
+               or torch.is_tensor(g["lr"]) or not all(_numba_ok(p) for p in g["params"]) for g in self.param_groups):
             return super().step(closure)
         loss = None
         if closure is not None:
@@ -73,13 +73,10 @@ class SplatAdam(torch.optim.Adam):
                 state["step"] += 1
                 t = float(state["step"])
                 bias1, bias2_sqrt = 1.0 - beta1**t, math.sqrt(1.0 - beta2**t)
-                g, m, v = p.grad, state["exp_avg"], state["exp_avg_sq"]
-                if _numba_ok(p, g, m, v):
-                    dt = np.float32 if p.dtype == torch.float32 else np.float64
-                    adam_step(_flat(p), _flat(g), _flat(m), _flat(v), dt(lr / bias1), dt(1 - beta1), dt(beta2),
-                              dt(1 - beta2), dt(eps), dt(bias2_sqrt))
-                else:  # torch's single-tensor Adam
-                    m.lerp_(g, 1 - beta1)
-                    v.mul_(beta2).addcmul_(g, g, value=1 - beta2)
-                    p.addcdiv_(m, (v.sqrt() / bias2_sqrt).add_(eps), value=-lr / bias1)
+                for key in ("exp_avg", "exp_avg_sq"):  # a loaded state may come in another layout
+                    state[key] = state[key].to(p.dtype).contiguous()
+                g, m, v = p.grad.to(p.dtype).contiguous(), state["exp_avg"], state["exp_avg_sq"]
+                dt = np.float32 if p.dtype == torch.float32 else np.float64
+                adam_step(_flat(p), _flat(g), _flat(m), _flat(v), dt(lr / bias1), dt(1 - beta1), dt(beta2),
+                          dt(1 - beta2), dt(eps), dt(bias2_sqrt))
         return loss

@@ -37,34 +37,6 @@ def sh_to_rgb(degree: int, coeffs: torch.Tensor, means: torch.Tensor, centre: to
     return torch.clamp_min(rgb + 0.5, 0.0)
 
 
-class _ShColour(torch.autograd.Function):
-    @staticmethod
-    def forward(ctx, coeffs: torch.Tensor, means: torch.Tensor, centre: torch.Tensor, degree: int) -> torch.Tensor:
-        from ofs_mission.recon.splat import kernels_sh
-
-        c = coeffs.detach().numpy()
-        m = means.detach().numpy()
-        o = centre.detach().double().numpy()
-        rgb = np.zeros((m.shape[0], 3), c.dtype)
-        kernels_sh.sh_forward(c, m, o, degree, rgb)
-        ctx.saved = (c, m, o, degree, rgb)
-        return torch.from_numpy(rgb)
-
-    @staticmethod
-    def backward(ctx, g_rgb: torch.Tensor) -> tuple:
-        from ofs_mission.recon.splat import kernels_sh
-
-        c, m, o, degree, rgb = ctx.saved
-        g_c, g_m = np.zeros_like(c), np.zeros_like(m)
-        kernels_sh.sh_backward(c, m, o, degree, rgb, np.ascontiguousarray(g_rgb.numpy()), g_c, g_m)
-        return torch.from_numpy(g_c), torch.from_numpy(g_m), None, None
-
-
-def sh_to_rgb_cpu(degree: int, coeffs: torch.Tensor, means: torch.Tensor, centre: torch.Tensor) -> torch.Tensor:
-    """``sh_to_rgb`` through the numba kernels (CPU tensors): one pass forward, one backward."""
-    return _ShColour.apply(coeffs.contiguous(), means.contiguous(), centre, degree)
-
-
 class _Colour(torch.autograd.Function):
     @staticmethod
     def forward(ctx, dc: torch.Tensor, rest: torch.Tensor | None, codes: torch.Tensor | None,

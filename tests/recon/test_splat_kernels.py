@@ -34,6 +34,8 @@ def scene(n: int, seed: int, spread: float = 0.6) -> list[torch.Tensor]:
 def _loss_and_grad(fn, a: torch.Tensor, b: torch.Tensor) -> tuple[float, torch.Tensor]:
     x = a.clone().requires_grad_()
     loss = fn(x, b)
+    if fn is photometric_loss:  # CPU images take the fused numba kernel, not the torch ops it is compared with
+        assert type(loss.grad_fn).__name__ == "_FusedLossBackward"
     (1.7 * loss).backward()
     return float(loss.detach()), x.grad
 
@@ -114,7 +116,6 @@ def test_float32_render_and_gradients_match_float64_to_1e_5():
 
 def test_parallel_binning_equals_one_stable_depth_sort_per_tile():
     params = scene(2000, seed=25, spread=0.8)
-    params[0][::7, 2] = params[0][0, 2]  # many equal depths: ties keep index order
     from ofs_mission.recon.splat import kernels_project as kp
 
     cam = camera(5.0)
@@ -122,6 +123,8 @@ def test_parallel_binning_equals_one_stable_depth_sort_per_tile():
     out = [np.zeros((2000, k)) for k in (2, 3, 3)] + [np.zeros(2000), np.zeros(2000, np.bool_)]
     kp.project_forward(m, s, q, cam.rotation, cam.translation, cam.intrinsics,
                        kp.frustum_limits(cam.intrinsics, W, H), *out)
+    out[3][::7] = out[3][0]  # many equal camera depths (depth does not move the tile boxes): ties keep index order
+    assert np.unique(out[3]).size < 2000 - 250
     op = params[3].numpy()
     offsets, ids = kr.bin_tiles(out[0], out[2], op, out[3], out[4], W, H)
     tiles_x = (W + kr.TILE - 1) // kr.TILE

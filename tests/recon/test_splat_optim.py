@@ -26,7 +26,7 @@ def run(opt_cls, dtype: torch.dtype, steps: int = 7, **kw) -> tuple[list[torch.T
                 p.grad = None  # a parameter without a gradient this step is left alone
                 continue
             scale = 10.0 ** (k % 3 - 1)
-            if i == 1:  # a non-contiguous gradient: torch's update through tensor ops
+            if i == 1:  # a non-contiguous gradient: made contiguous for the numba pass
                 p.grad = torch.randn(p.shape[::-1], generator=g, dtype=dtype).permute(2, 1, 0) * scale
             else:
                 p.grad = torch.randn(p.shape, generator=g, dtype=dtype) * scale

@@ -186,7 +186,10 @@ def test_ssim_matches_a_direct_11x11_window():
 
 @pytest.mark.parametrize("degree", [0, 1, 2, 3])
 def test_numba_sh_colour_and_its_backward_match_torch_autograd(degree):
-    from ofs_mission.recon.splat.sh import sh_to_rgb_cpu
+    from ofs_mission.recon.splat.sh import colour_cpu
+
+    def sh_to_rgb_cpu(degree, c, m, centre):  # type: ignore[no-untyped-def]
+        return colour_cpu(degree, c[:, 0], m, centre, rest=c[:, 1:])
 
     g = torch.Generator().manual_seed(11)
     coeffs = torch.randn(300, 16, 3, generator=g, dtype=torch.float64) * 2.0
