@@ -17,7 +17,6 @@ import json
 import os
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 from rich.console import Console
@@ -54,11 +53,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--areas", default="40,130", help="central planning squares [m] (~150 and ~400 images)")
     ap.add_argument("--seed", type=int, default=3)
-    ap.add_argument("--model", default=None, help="Quality model (default: bundled, else the demo's stand-in)")
+    ap.add_argument("--model", default=None, help="Quality model (default: the bundled one)")
     args = ap.parse_args()
     from geometry_data import CACHE, survey
 
-    model = args.model or _model()
+    model = args.model
     rows = []
     for area in [float(a) for a in args.areas.split(",")]:
         scene, cap = survey(args.seed, "block", 200.0, area, 640)
@@ -74,22 +73,10 @@ def main() -> None:
     _table(rows, model)
 
 
-def _model() -> str | None:
-    try:
-        from ofs_mission.quality.predict import bundled_model_path
-
-        bundled_model_path()
-        return None
-    except Exception:
-        path = Path(tempfile.gettempdir()) / "ofs-bench-standin-model.pt"
-        subprocess.run([sys.executable, "examples/standin_quality_model.py", str(path)], check=True)
-        return str(path)
-
-
 def _table(rows: list[dict], model: str | None) -> None:
     load = os.getloadavg()
     table = Table(title=f"ofs assess, last frame → reacquisition mission, 640×480 (model: "
-                        f"{'stand-in' if model else 'bundled'}; load average {load[0]:.1f} / {load[2]:.1f} on "
+                        f"{model or 'bundled'}; load average {load[0]:.1f} / {load[2]:.1f} on "
                         f"{os.cpu_count()} cores)")
     stages = ("geometry", "quality", "targets", "reacquisition", "outputs")
     for col in ("images", "registered", "wall s", "CPU s", *(f"{s} s" for s in stages), "wall s / image",

@@ -74,19 +74,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=400)
     parser.add_argument("--capture-width", type=int, default=640)
-    parser.add_argument("--model", default=None, help="Quality model (default: bundled, else a stand-in)")
+    parser.add_argument("--model", default=None, help="Quality model (default: the bundled one)")
     parser.add_argument("--no-wait", action="store_true", help="stop once measured, not when the job is done")
     args = parser.parse_args()
     root = Path(tempfile.mkdtemp(prefix="ofs-bench-quality-"))
-    model = args.model
-    if model is None:
-        try:
-            from ofs_mission.quality.predict import bundled_model_path
-
-            bundled_model_path()
-        except Exception:  # no bundled model in this checkout: the demo's stand-in
-            model = str(root / "standin.pt")
-            subprocess.run([sys.executable, "examples/standin_quality_model.py", model], check=True)
+    model = args.model  # None: the service's bundled model
     (root / "data").mkdir()
     proc, url, token = start(root / "data", *(["--quality-model", model] if model else []))
     rows: list[tuple[str, int, Rate]] = []

@@ -185,7 +185,7 @@ class SceneRun:
         d = self.root / "methods" / m
         mission, report = strips.plan_targets(d / "targets.json", self.root / "cap0", surface, self.camera,
                                               strips.limits_of(self.s))
-        strips.save_mission(mission, d / "mission.json")
+        _save_mission(mission, d / "mission.json")
         return {**strips.mission_numbers(mission), "target_ids": [str(t["id"]) for t in report["targets"]]}
 
     def _strips(self, ref: str, budget: int, surface: Any, which: tuple[str, ...] = strips.STRIP_METHODS,
@@ -206,7 +206,7 @@ class SceneRun:
                 continue
             mission, ids = made[m]
             key = f"{m}{suffix.replace(' ×', '-x')}@{ref}"  # its own directory: planned anew once ours exists
-            strips.save_mission(mission, self.root / "methods" / key / "mission.json")
+            _save_mission(mission, self.root / "methods" / key / "mission.json")
             out[m + suffix] = {**strips.mission_numbers(mission), "target_ids": ids, "targets_of": ref, "dir": key}
         return out
 
@@ -358,6 +358,14 @@ def _write(out: Path, results: list[dict[str, Any]], s: world.LoopSettings, mode
     atomic_write_text(out / "eval_loop.json", json.dumps(doc, indent=1, default=float) + "\n")
     atomic_write_text(out / "eval_loop.md", "\n".join(_tables(results)) + "\n")
 
+
+
+def _save_mission(mission, path: Path) -> None:  # type: ignore[no-untyped-def]
+    """``mission.json`` in a directory created on demand."""
+    from ofs_mission.mission import save_mission
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save_mission(mission, path)
 
 if __name__ == "__main__":
     sys.exit(main())

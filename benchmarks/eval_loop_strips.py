@@ -99,11 +99,3 @@ def mission_numbers(mission) -> dict[str, float]:  # type: ignore[no-untyped-def
     s = mission.summary
     return {"images": int(s.image_count), "strips": len(mission.legs), "path_m": round(float(s.path_length_m), 1),
             "flight_time_s": round(float(s.flight_time_s), 1)}
-
-
-def save_mission(mission, path: Path) -> None:  # type: ignore[no-untyped-def]
-    """``mission.json`` written atomically."""
-    from ofs_mission.fileio import atomic_write_text, strict_json_dumps
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(path, strict_json_dumps(mission.to_dict(), indent=1) + "\n")

@@ -29,63 +29,18 @@ class SceneRegions:
     cues: Any  # quality.baselines.RegionCueTable
 
 
-def model_views(rec) -> list:  # type: ignore[no-untyped-def]
-    """``quality.views.View`` of every registered image of a pycolmap reconstruction (its estimated pose)."""
-    from ofs_mission.quality.views import View
-
-    out = []
-    for i in sorted(rec.reg_image_ids()):
-        img = rec.image(i)
-        cam = rec.cameras[img.camera_id]
-        fx, fy, cx, cy = (cam.params[0], cam.params[0], cam.params[1], cam.params[2]) if len(cam.params) == 3 \
-            else cam.params[:4]
-        r = img.cam_from_world().rotation.matrix()
-        out.append(View(name=img.name, centre_m=tuple(float(v) for v in img.projection_center()),
-                        rotation_wc=tuple(tuple(float(v) for v in row) for row in r), width_px=int(cam.width),
-                        height_px=int(cam.height), fx_px=float(fx), fy_px=float(fy), cx_px=float(cx),
-                        cy_px=float(cy)))
-    return out
-
-
 def scene_regions(geometry_dir: Path, captures_dir: Path) -> SceneRegions:
-    """Regions, association and baseline cues of an ``ofs recon geometry`` output directory.
-
-    With ``quality.scene_build`` (what ``predict_quality`` runs) the regions are exactly the predictor's."""
+    """Regions, association and baseline cues of an ``ofs recon geometry`` output directory: the
+    ``quality.scene_build`` that ``predict_quality`` runs, so the regions are exactly the predictor's."""
     from ofs_mission.quality.baselines import cue_table
+    from ofs_mission.quality.run_inputs import load_geometry
+    from ofs_mission.quality.scene_build import PointCloud, build_scene
 
-    try:
-        from ofs_mission.quality.run_inputs import load_geometry  # type: ignore[import-not-found]
-        from ofs_mission.quality.scene_build import PointCloud, build_scene  # type: ignore[import-not-found]
-    except ImportError:
-        return _local_regions(geometry_dir)
     geo = load_geometry(geometry_dir, captures_dir)
     built = build_scene(PointCloud.of(geo), geo.views, captures_dir)
     s = built.samples
     return SceneRegions(s.regions, list(built.views), s.association,
                         cue_table(s.regions, s.association, s.geometry, built.cues))
-
-
-def _local_regions(geometry_dir: Path) -> SceneRegions:
-    """The same steps without ``quality.scene_build``: regions, z-buffer association, geometry features."""
-    import pycolmap
-
-    from ofs_mission.quality.association import associate
-    from ofs_mission.quality.baselines import cue_table
-    from ofs_mission.quality.depth import depth_from_points
-    from ofs_mission.quality.features_geometry import RegionCues, geometry_features
-    from ofs_mission.quality.regions import build_regions
-    from ofs_mission.recon.geometry.ply import read_points_ply
-
-    ply = read_points_ply(Path(geometry_dir) / "points.ply")
-    pts = np.column_stack([ply["x"], ply["y"], ply["z"]]).astype(float)
-    views = model_views(pycolmap.Reconstruction(str(Path(geometry_dir) / "sparse" / "0")))
-    regions = build_regions(pts, np.asarray(ply["confidence"], float),
-                            viewpoints=np.array([v.centre for v in views]))
-    assoc = associate(regions, views, lambda v: depth_from_points(v, pts, splat_px=1))
-    cues = RegionCues.from_points(list(regions.members or ()), ply["track_length"], ply["reprojection_error"],
-                                  ply["triangulation_angle"])
-    geometry = geometry_features(regions, views, assoc, cues)
-    return SceneRegions(regions, views, assoc, cue_table(regions, assoc, geometry, cues))
 
 
 def baseline_scores(sr: SceneRegions, seed: int) -> dict[str, np.ndarray]:
@@ -126,22 +81,11 @@ def write_method_targets(path: Path, sr: SceneRegions, scores: np.ndarray, origi
 def predict_ours(geometry_dir: Path, captures_dir: Path, out_dir: Path, n_targets: int,
                  model_path: Path | None = None) -> tuple[Path | None, str]:
     """Run the Quality Predictor; (targets.json, "") or (None, why it is not available)."""
-    try:
-        from ofs_mission.quality.predict import predict_quality  # type: ignore[import-not-found]
-    except ImportError as exc:
-        return None, f"ofs_mission.quality.predict is not importable ({exc})"
+    from ofs_mission.quality.predict import predict_quality
+
     try:
         result = predict_quality(geometry_dir, captures_dir, out_dir, model_path=model_path, n_targets=n_targets)
     except Exception as exc:  # noqa: BLE001  (any failure of the predictor is reported, the baselines still run)
         return None, f"predict_quality failed: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
-    paths = getattr(result, "paths", {}) or {}
-    found = paths.get("targets") if isinstance(paths, dict) else None
-    path = Path(found) if found else Path(out_dir) / "targets.json"
+    path = Path(result.paths.get("targets") or Path(out_dir) / "targets.json")
     return (path, "") if path.exists() else (None, f"predict_quality wrote no targets.json in {out_dir}")
-
-
-def target_regions(targets_path: Path) -> list[dict[str, Any]]:
-    """The regions of a ``targets.json`` (id, centre, normal, radius, error) as plain dicts."""
-    import json
-
-    return list(json.loads(Path(targets_path).read_text())["regions"])

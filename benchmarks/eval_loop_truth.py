@@ -16,6 +16,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from reacq_measures import MeshRays  # benchmarks/ is on sys.path (the scripts' directory)
 
 from ofs_mission.recon.geometry.align import Sim3
 
@@ -160,32 +161,6 @@ def pose_in_model(world_to_camera: np.ndarray, sim: Sim3) -> np.ndarray:
     out[:3, :3] = rot @ r.T
     out[:3, 3] = -out[:3, :3] @ c_est
     return out
-
-
-class MeshRays:
-    """A triangle mesh for ray queries (open3d): ``free`` segments and ``closest`` points (as
-    ``benchmarks/reacq_measures.MeshScene``, for any mesh rather than boxes)."""
-
-    def __init__(self, vertices: np.ndarray, triangles: np.ndarray) -> None:
-        import open3d as o3d
-
-        self._o3d = o3d
-        self._scene = o3d.t.geometry.RaycastingScene()
-        self._scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(vertices, np.float32)),
-                                  o3d.core.Tensor(np.ascontiguousarray(triangles, np.uint32)))
-
-    def free(self, origins: np.ndarray, targets: np.ndarray) -> np.ndarray:
-        """True where the segment origin → target hits no triangle before its last 5 cm."""
-        vec = np.asarray(targets, float) - np.asarray(origins, float)
-        length = np.linalg.norm(vec, axis=1)
-        rays = np.hstack([origins, vec / np.maximum(length, 1e-9)[:, None]]).astype(np.float32)
-        hit = self._scene.cast_rays(self._o3d.core.Tensor(rays))["t_hit"].numpy()
-        return hit >= length - 0.05
-
-    def closest(self, pts: np.ndarray) -> np.ndarray:
-        """Closest points on the mesh."""
-        res = self._scene.compute_closest_points(self._o3d.core.Tensor(np.asarray(pts, np.float32)))
-        return res["points"].numpy().astype(float)
 
 
 @dataclass(frozen=True)

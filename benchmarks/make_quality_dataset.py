@@ -131,9 +131,9 @@ def read_stamps(rdir: Path) -> dict:
 
 def write_stamps(rdir: Path, doc: dict) -> None:
     """Write ``done.json`` atomically (temp + rename)."""
-    tmp = rdir / "done.json.tmp"
-    tmp.write_text(json.dumps(doc, indent=1) + "\n")
-    tmp.replace(rdir / "done.json")
+    from ofs_mission.fileio import atomic_write_text
+
+    atomic_write_text(rdir / "done.json", json.dumps(doc, indent=1) + "\n")
 
 
 def run_stage(stage: str, run: Run, rdir: Path, s: Settings) -> dict:

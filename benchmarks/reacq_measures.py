@@ -23,29 +23,36 @@ DIRECTION_WITHIN_DEG = 30.0
 SAMPLE_STEP_M = 0.5
 
 
-class MeshScene:
-    """The scene's exact triangles: closest points (to snap samples) and first hits (occlusion)."""
+class MeshRays:
+    """A triangle mesh for ray queries (open3d): ``free`` segments and ``closest`` points."""
 
-    def __init__(self, boxes: list[Box]) -> None:
+    def __init__(self, vertices: np.ndarray, triangles: np.ndarray) -> None:
         import open3d as o3d
 
-        verts, tris = box_mesh(boxes)
-        self._scene = o3d.t.geometry.RaycastingScene()
-        self._scene.add_triangles(o3d.core.Tensor(verts.astype(np.float32)), o3d.core.Tensor(tris.astype(np.uint32)))
         self._o3d = o3d
-
-    def closest(self, pts: np.ndarray) -> np.ndarray:
-        """Closest points on the mesh."""
-        res = self._scene.compute_closest_points(self._o3d.core.Tensor(pts.astype(np.float32)))
-        return res["points"].numpy().astype(float)
+        self._scene = o3d.t.geometry.RaycastingScene()
+        self._scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(vertices, np.float32)),
+                                  o3d.core.Tensor(np.ascontiguousarray(triangles, np.uint32)))
 
     def free(self, origins: np.ndarray, targets: np.ndarray) -> np.ndarray:
-        """True where the segment origin → target hits no triangle before the last 5 cm."""
-        vec = targets - origins
+        """True where the segment origin → target hits no triangle before its last 5 cm."""
+        vec = np.asarray(targets, float) - np.asarray(origins, float)
         length = np.linalg.norm(vec, axis=1)
         rays = np.hstack([origins, vec / np.maximum(length, 1e-9)[:, None]]).astype(np.float32)
         hit = self._scene.cast_rays(self._o3d.core.Tensor(rays))["t_hit"].numpy()
         return hit >= length - 0.05
+
+    def closest(self, pts: np.ndarray) -> np.ndarray:
+        """Closest points on the mesh."""
+        res = self._scene.compute_closest_points(self._o3d.core.Tensor(np.asarray(pts, np.float32)))
+        return res["points"].numpy().astype(float)
+
+
+class MeshScene(MeshRays):
+    """The scene's exact triangles: closest points (to snap samples) and first hits (occlusion)."""
+
+    def __init__(self, boxes: list[Box]) -> None:
+        super().__init__(*box_mesh(boxes))
 
 
 @dataclass(frozen=True)

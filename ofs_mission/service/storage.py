@@ -197,7 +197,8 @@ class Store:
             self._pending[key] = self._pending.get(key, 0) + 1
         try:
             if not (frames / stored_name).exists():
-                durable_write(frames / stored_name, data, fsync_dir=False)  # the commit fsyncs the folder
+                # temp file, fsync, rename (0600); the batch's commit fsyncs the folder
+                atomic_write_bytes(frames / stored_name, data, mode=0o600, fsync_dir=False)
             now = time.time()
             written = self._writer.write(
                 "INSERT INTO captures (survey_id, capture_id, sortie, leg, sha256, meta_hash, meta_json, "
@@ -327,11 +328,6 @@ def _tighten(path: Path, mode: int) -> bool:
         path.chmod(mode)
         return True
     return False
-
-
-def durable_write(path: Path, data: bytes, fsync_dir: bool = True) -> None:
-    """Temp file in the same directory, fsync, rename, fsync the directory unless the caller will (0600)."""
-    atomic_write_bytes(path, data, mode=0o600, fsync_dir=fsync_dir)
 
 
 def _capture(row: tuple) -> StoredCapture:

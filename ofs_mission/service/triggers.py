@@ -11,6 +11,8 @@ import logging
 import threading
 from typing import Any
 
+from ofs_mission.service.jobs import check_params
+
 log = logging.getLogger(__name__)
 
 
@@ -20,6 +22,7 @@ class AutoJobs:
     def __init__(self, store: Any, jobs: Any, enabled: bool = True, quality_params: dict | None = None) -> None:
         self.store, self.jobs, self.enabled = store, jobs, enabled
         self.quality_params = dict(quality_params or {})
+        check_params("quality", {**self.quality_params, "sortie": 1})  # a bad limit fails at start, not per upload
         self._started: set[tuple[str, int]] = set()
         self._lock = threading.Lock()
 
@@ -40,6 +43,12 @@ class AutoJobs:
         if any(j["params"].get("sortie") == sortie + 1 for j in self.store.list_jobs(survey_id, kind)):
             return None
         params = {**(self.quality_params if kind == "quality" else {}), "sortie": sortie + 1}
-        job_id: str = self.jobs.submit(survey_id, kind, params)
+        try:
+            job_id: str = self.jobs.submit(survey_id, kind, params)
+        except Exception:  # the frame is stored whatever happens here: its upload must still succeed
+            log.exception("sortie %d of survey %s is in, but its %s job could not start", sortie + 1, survey_id, kind)
+            with self._lock:
+                self._started.discard((survey_id, sortie))  # the next frame of the sortie tries again
+            return None
         log.info("sortie %d of survey %s is in: started %s job %s", sortie + 1, survey_id, kind, job_id)
         return job_id

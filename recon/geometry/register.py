@@ -106,15 +106,6 @@ def new_old_pairs(new: Sequence[PosePriorENU], old: Sequence[PosePriorENU], k: i
     return [(everything[a].name, everything[b].name) for a, b in sorted(chosen)]
 
 
-def correspondences_2d3d(db: pycolmap.Database, rec: pycolmap.Reconstruction, image_id: int,
-                         keypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(2D keypoints, 3D points) of ``image_id`` through its verified matches to the model's images."""
-    found = track_matches(db, rec, image_id)
-    idx = sorted(found)
-    xyz = [rec.point3D(found[i]).xyz for i in idx]
-    return keypoints[idx].reshape(-1, 2), np.reshape(xyz, (-1, 3))
-
-
 def track_matches(db: pycolmap.Database, rec: pycolmap.Reconstruction, image_id: int) -> dict[int, int]:
     """Keypoint index → point id of ``image_id`` through its verified matches to the model's images
     (a keypoint matched into several tracks takes the most voted)."""
@@ -175,7 +166,7 @@ def estimate_pose(points2d: np.ndarray, points3d: np.ndarray, camera: pycolmap.C
 
 def _change(pose: pycolmap.Rigid3d, prior: PosePriorENU) -> tuple[float, float]:
     """Centre distance [m] and rotation angle [deg] of ``pose`` from the prior."""
-    return float(np.linalg.norm(_centre(pose) - prior.centre)), rotation_change_deg(
+    return float(np.linalg.norm(np.asarray(pose.tgt_origin_in_src()) - prior.centre)), rotation_change_deg(
         np.asarray(pose.rotation.matrix()), prior.r_wc)
 
 
@@ -241,12 +232,6 @@ def _register_pass(rec: pycolmap.Reconstruction, db_path: Path, pending: Sequenc
     finally:
         db.close()
     return results
-
-
-def _centre(pose: pycolmap.Rigid3d) -> np.ndarray:
-    """Camera centre of a cam_from_world pose."""
-    r = np.asarray(pose.rotation.matrix())
-    return -r.T @ np.asarray(pose.translation)
 
 
 def register_images(rec: pycolmap.Reconstruction, db_path: Path, image_root: Path, new: Sequence[PosePriorENU],

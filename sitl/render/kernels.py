@@ -23,7 +23,7 @@ os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # open3d brings an 
 
 from numba import njit, prange, set_num_threads  # noqa: E402
 
-from ofs_mission.sitl.render.noise_kernels import factors  # noqa: E402
+from ofs_mission.sitl.render.noise_kernels import factors, hit_surface  # noqa: E402
 
 
 def set_threads(count: int) -> None:
@@ -144,7 +144,6 @@ def finish(t: np.ndarray, tri: np.ndarray, bary: np.ndarray, rays: np.ndarray, a
     ``sums`` holds ``noise_kernels.octave_sums`` of the pixels; ``detail`` False leaves the modulation
     out (mirrored rays: reflections are blurred anyway)."""
     levels = sizes.shape[0] - 1
-    per_pixel_angle = angle.shape[0] > 1
     for i in prange(t.shape[0]):
         k = tri[i]
         if k < 0:
@@ -154,10 +153,7 @@ def finish(t: np.ndarray, tri: np.ndarray, bary: np.ndarray, rays: np.ndarray, a
             continue
         sunlit = cos_s[i] > 0 and not occluded[i]
         vis[i] = sunlit
-        a = angle[i] if per_pixel_angle else angle[0]
-        footprint = t[i] * a / max(cos_v[i], 0.25)
-        uf = attr[k, 3] + bary[i, 0] * attr[k, 5] + bary[i, 1] * attr[k, 7]
-        vf = attr[k, 4] + bary[i, 0] * attr[k, 6] + bary[i, 1] * attr[k, 8]
+        uf, vf, footprint = hit_surface(i, k, t, bary, attr, cos_v, angle)  # as octave_sums found them
         u = uf - np.floor(uf)  # np.floor of a float32 is an instruction, math.floor a C call
         v = vf - np.floor(vf)
         lod = min(math.log2(max(footprint * attr[k, 9], 1.0)), float(levels))

@@ -55,7 +55,7 @@ def _fade(wavelength_over_fp: float, knee: float) -> float:
 
 
 @njit(cache=True, inline="always")
-def _cells_and_hue(f: float, u: float, v: float, um: float, vm: float, tile_m: float, inv_fp: float, mat: int,
+def _cells_and_hue(f: float, u: float, v: float, tile_m: float, inv_fp: float, mat: int,
                    table: np.ndarray, hue_value: float) -> tuple[float, float, float]:
     cell_amp = table[mat, 6]
     if cell_amp > 0:
@@ -84,7 +84,7 @@ def hit_surface(i: int, k: int, t: np.ndarray, bary: np.ndarray, attr: np.ndarra
 def factors(u: float, v: float, tile_m: float, footprint: float, mat: int, table: np.ndarray, octave_sum: float,
             hue_value: float) -> tuple[float, float, float]:
     """``noise.modulation``'s (r, g, b) from the octave sum and hue noise ``octave_sums`` found for the pixel."""
-    return _cells_and_hue(math.exp(table[mat, 0] * octave_sum), u, v, u * tile_m, v * tile_m, tile_m,
+    return _cells_and_hue(math.exp(table[mat, 0] * octave_sum), u, v, tile_m,
                           1.0 / max(footprint, 1e-6), mat, table, hue_value)
 
 

@@ -173,21 +173,20 @@ CRASHER = textwrap.dedent("""
     from ofs_mission.service.storage import Store
     data_dir, survey_id = Path(sys.argv[1]), sys.argv[2]
     store = Store(data_dir)
-    real_transaction, real_fsync_dir, holding = commits.GroupCommit._transaction, commits.fsync_dir, threading.Event()
-    def dying_transaction(self, batch):  # the batch of c1..c3: folder synced, rows inserted, killed before COMMIT
-        if len(batch) == 1:
-            return real_transaction(self, batch)
-        real_fsync_dir(batch[0].sync_dir)
-        self._db.execute("BEGIN IMMEDIATE")
-        for item in batch:
-            self._run(item)
-        os._exit(9)
-    def held(folder):  # c0's commit waits until c1..c3 are queued behind it
-        holding.set()
-        while len(store._writer._queue) < 3:
-            threading.Event().wait(0.01)
+    real_fsync_dir, holding, commits_seen = commits.fsync_dir, threading.Event(), []
+    def at_statement(sql):  # the real commit path; killed as the batch of c1..c3 starts its COMMIT
+        if sql == "COMMIT":
+            commits_seen.append(sql)
+            if len(commits_seen) == 2:
+                os._exit(9)
+    store._writer._db.set_trace_callback(at_statement)
+    def held(folder):  # c0's commit (the first) waits until c1..c3 are queued behind it
+        if not holding.is_set():
+            holding.set()
+            while len(store._writer._queue) < 3:
+                threading.Event().wait(0.01)
         real_fsync_dir(folder)
-    commits.GroupCommit._transaction, commits.fsync_dir = dying_transaction, held
+    commits.fsync_dir = held
     def add(i):
         data = b"\\xff\\xd8\\xff" + bytes([i]) * 3000
         store.add_capture(survey_id, f"c{i}", 0, 0, hashlib.sha256(data).hexdigest(), "m", {}, data,

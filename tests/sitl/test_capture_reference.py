@@ -36,20 +36,22 @@ def render_reference_view(detail: bool = True) -> np.ndarray:
     return image[::4, ::4]
 
 
-def _diff(image: np.ndarray) -> tuple[float, float, float]:
-    """Mean and 99th percentile absolute difference to the reference (grey levels), and the share of equal values."""
+def _diff(image: np.ndarray) -> tuple[float, float, float, int]:
+    """Mean, 99th percentile and largest absolute difference to the reference (grey levels), and the share of
+    equal values."""
     diff = np.abs(image.astype(np.int16) - np.asarray(Image.open(REFERENCE)).astype(np.int16))
-    return float(diff.mean()), float(np.percentile(diff, 99)), float(np.mean(diff == 0))
+    return float(diff.mean()), float(np.percentile(diff, 99)), float(np.mean(diff == 0)), int(diff.max())
 
 
 def test_capture_matches_the_reference_render_within_a_grey_level():
     got = render_reference_view()
     assert got.shape == (120, 160, 3)
-    mean, p99, equal = _diff(got)
-    assert mean <= 1.0 and p99 <= 4
-    assert equal >= 0.999  # the block-wise noise kernels reproduce the old renderer bit for bit (equal = 1.0)
+    _, _, equal, worst = _diff(got)
+    # the block-wise noise kernels reproduce the old renderer bit for bit here (equal = 1.0); another CPU's
+    # float rounding may move a few values (≤ 0.1 %), by a grey level or so (≤ 4)
+    assert equal >= 0.999 and worst <= 4
 
 
 def test_capture_reference_check_sees_the_albedo_noise():
-    mean, p99, _ = _diff(render_reference_view(detail=False))  # without the modulation: 5.6 and 22 grey levels
+    mean, p99, _, _ = _diff(render_reference_view(detail=False))  # without the modulation: 5.6 and 22 grey levels
     assert mean > 3.0 and p99 > 10
