@@ -9,6 +9,9 @@ import torch
 from ofs_mission.cli import main
 from ofs_mission.quality import predict as predict_mod
 from ofs_mission.quality.dataset_dir import load_dataset
+from ofs_mission.quality.eval_run import ablation_groups, scored_mask
+from ofs_mission.quality.metrics import recall_at, spearman
+from ofs_mission.quality.model_io import load_model, score_arrays
 from ofs_mission.quality.predict import OUTPUT_NAMES, predict_quality
 from ofs_mission.quality.regions_io import load_regions
 from ofs_mission.quality.training import read_checkpoint
@@ -54,6 +57,19 @@ def test_eval_reports_ours_every_baseline_and_the_ablation(tiny_ds, small_model,
     assert [r["removed"] for r in doc["ablation"]["mean"]] == [
         "none", "+ image", "+ backbone confidence", "+ relative camera geometry"]
     assert doc["ablation"]["mean"][0]["recall"] == pytest.approx(doc["mean"]["ours"]["recall"])
+    # the last row has every ablated column at its training mean, all at once (cumulative), scored by the model
+    model, (scene,) = load_model(small_model), load_dataset(tiny_ds)
+    mask = scored_mask(scene)
+    arrays = {"descriptors": scene.descriptors[mask].copy(), "geometry": scene.geometry[mask].copy(),
+              "image": scene.image[mask].copy()}
+    for _, group in ablation_groups():
+        for which, cols in group.items():
+            arrays[which][..., cols] = np.asarray(model.scaler.stats[which][0], np.float32)[cols]
+    ablated = score_arrays(model, arrays["descriptors"], arrays["geometry"], arrays["image"], scene.valid[mask])
+    true = scene.region_log10_mse[mask].astype(float)
+    assert doc["ablation"]["mean"][-1]["spearman"] == pytest.approx(spearman(true, ablated))
+    assert doc["ablation"]["mean"][-1]["recall"] == pytest.approx(recall_at(true, ablated))
+    assert doc["ablation"]["mean"][1]["spearman"] != doc["ablation"]["mean"][0]["spearman"]  # the image inputs count
 
 
 def test_predict_writes_four_files_that_the_planner_reads(tiny_run, small_model, tmp_path):
