@@ -1,25 +1,30 @@
 """Quality-prediction speed on a synthetic survey: seconds per stage of ``predict_quality``'s pipeline.
 
 Targets (issue 14): predicting 100 k regions ≤ 10 s on 2 cores — here "predicting" is what follows the
-feature extraction: packing (region descriptors + padded view slots), the model forward and writing the
-four output files; the whole pipeline (regions, association, features too) is reported beside it — and
-the feature extraction (association, image and geometry branches) for 300 views at 640×480 ≤ 60 s. The
+feature extraction: packing (region descriptors + the slot → observation-row index), the model forward
+(``model_io.raw_regions``, as ``predict_quality``) and writing the four output files; the whole pipeline
+(regions, association, features too) is reported beside it — and the feature extraction (association,
+image and geometry branches) for 300 views at 640×480 ≤ 60 s. The
 scene is a jittered ground cloud over a square sized for the wanted region count, seen by a seeded nadir
 + four-oblique grid of views (fx 1200 px at 80 m: about ten views per region, like the reference block's
 median of 11), with textured random images held in memory. The model has the shipped size
 (``PredictorConfig`` defaults, about 1.19 M parameters; weights seeded, untrained: speed does not depend
 on them). Every stage reports wall and CPU seconds; the machine is shared, so the CPU column (process CPU
 time, all threads) is the comparable number, and the idle two-core estimate of "predicting" is packing +
-model / 2 + write (the model runs on two workers, the rest on one). ``--reference`` also times the
-``nn.Module`` forward the code used before (same buckets, two OpenMP threads) and prints the largest
-difference of the raw outputs.
-Last run (2026-12-15, load average 14–17, ``--reference``): 105,740 regions, 300 views, median 10 views per
-region, 1.03 M slots: regions 10.3, association 3.9, image features 12.5, geometry features 4.4, packing
-2.3, model 21.0 (20.5 µs per slot; bf16 autocast 12.8, ≤ 8 views 14.4; nn.Module reference 44.6, 2.13×,
-max |Δ| 7e-7), write 1.7 CPU-s; predicting 25.1 CPU-s, idle two-core estimate 14.6 s (≤ 10 s not met);
-whole pipeline 56.2 CPU-s. Feature extraction 20.8 CPU-s (target ≤ 60 s met).
+model / 2 + write (the model runs on two workers, the rest on one). The model stage runs at
+``--precision`` (default ``auto``: bfloat16 where the CPU has it, as ``ofs quality predict``); the other
+precision is timed beside it, with the largest difference of the raw outputs. "(padded view arrays)" times
+the (N, 32, F) arrays that packing built before and prediction no longer needs. ``--reference`` also times
+the ``nn.Module`` forward (same buckets, two OpenMP threads) against the float32 flat forward.
+Last run (2026-12-15, load average 4–5, ``--reference``, AMX CPU): 105,740 regions, 300 views, median 10
+views per region, 1.03 M slots: regions 12.5, association 3.4, image features 10.7, geometry features 8.2,
+packing 0.6 (+ 5.8 for the padded arrays it no longer builds), model bf16 8.9 (8.6 µs per slot; fp32 21.1,
+20.6 µs, 2.4×; max |Δ raw| 4.5e-4; ≤ 8 views 7.0; nn.Module 66.5, 3.2× the fp32 flat forward, max |Δ| 7e-7),
+write 2.1 CPU-s; predicting 11.6 CPU-s, idle two-core estimate 7.2 s (≤ 10 s met; fp32 ≈ 13.3 s, not met;
+the run before: 14.6 s); whole pipeline 46.5 CPU-s. Feature extraction 22.3 CPU-s (target ≤ 60 s met).
 
     .venv/bin/python benchmarks/bench_quality.py [--regions 100000] [--views 300] [--quick] [--reference]
+        [--precision auto|bf16|fp32]
 """
 
 from __future__ import annotations
@@ -117,11 +122,12 @@ def reference_scores(loaded: Any, samples: Any, batch_slots: int = 16384) -> np.
     return out
 
 
-def run(n_regions: int, n_views: int, seed: int, reference: bool) -> None:
+def run(n_regions: int, n_views: int, seed: int, reference: bool, precision: str = "auto") -> None:
     import torch
 
+    from ofs_mission.quality.inference import resolve_precision
     from ofs_mission.quality.model import PredictorConfig, QualityPredictor
-    from ofs_mission.quality.model_io import current_columns, load_model, raw_scores, score_arrays
+    from ofs_mission.quality.model_io import current_columns, load_model, raw_regions, raw_scores, score_arrays
     from ofs_mission.quality.predict import write_outputs
     from ofs_mission.quality.scene_build import PointCloud, build_scene
     from ofs_mission.quality.training import Standardiser, save_checkpoint
@@ -148,24 +154,29 @@ def run(n_regions: int, n_views: int, seed: int, reference: bool) -> None:
         clock.rows += [(k, v, built.cpu_timings[k]) for k, v in built.timings.items()]
         clock.lap("(build_scene total)")
         p, d = built.samples.packed, built.samples.descriptors
-        raw = raw_scores(loaded, d, p.geometry, p.image, p.valid)
+        raw = raw_regions(loaded, built.samples, precision=precision)  # as predict_quality: rows, no padded arrays
         errors = np.clip(raw, 0.0, 1.0)
         clock.lap("model")
         write_outputs(Path(tmp) / "out", built.regions, errors, built.samples.association.view_counts(),
-                      {"lat_deg": 47.0, "lon_deg": 8.0, "alt_m": 400.0}, 24, loaded)
+                      {"lat_deg": 47.0, "lon_deg": 8.0, "alt_m": 400.0}, 24, loaded, resolve_precision(precision))
         clock.lap("write")
-        score_arrays(loaded, d, p.geometry, p.image, p.valid, precision="bf16")
-        clock.lap("(model, bf16 autocast)")
-        score_arrays(loaded, d, p.geometry[:, :8], p.image[:, :8], p.valid[:, :8])
+        other = "fp32" if resolve_precision(precision) == "bf16" else "bf16"
+        raw_other = raw_regions(loaded, built.samples, precision=other)
+        clock.lap(f"(model, {other})")
+        p.geometry, p.image  # noqa: B018  the padded (N, 32, F) arrays, which packing built before
+        clock.lap("(padded view arrays)")
+        score_arrays(loaded, d, p.geometry[:, :8], p.image[:, :8], p.valid[:, :8], precision=precision)
         clock.lap("(model, ≤ 8 views)")
         diff = None
         if reference:
-            diff = float(np.abs(reference_scores(loaded, built.samples) - raw).max())
+            diff = float(np.abs(reference_scores(loaded, built.samples) - raw_scores(
+                loaded, d, p.geometry, p.image, p.valid, precision="fp32")).max())
             clock.lap("(model, nn.Module ref.)")
     counts = built.samples.association.view_counts()
     slots = int(p.valid.sum())
     print(f"{len(built.regions)} regions, {len(views)} views 640x480, {len(built.samples.association)} observations, "
-          f"median {np.median(counts):.0f} views/region, {slots} model view slots; 2 model workers")
+          f"median {np.median(counts):.0f} views/region, {slots} model view slots; 2 model workers, model "
+          f"{resolve_precision(precision)} (--precision {precision})")
     print(f"{'stage':<26}{'wall s':>9}{'CPU s':>9}{'CPU/2 s':>9}")
     for stage, wall, cpu in clock.rows:
         print(f"{stage:<26}{wall:>9.2f}{cpu:>9.2f}{cpu / 2:>9.2f}")
@@ -181,11 +192,15 @@ def run(n_regions: int, n_views: int, seed: int, reference: bool) -> None:
     total = [row[k] for k in ("load model", "(build_scene total)", "model", "write")]
     print(f"{'whole pipeline':<26}{sum(r[1] for r in total):>9.2f}{sum(r[2] for r in total):>9.2f}"
           f"{sum(r[2] for r in total) / 2:>9.2f}")
-    print(f"model: {row['model'][2] / slots * 1e6:.1f} µs CPU per view slot")
+    obs = counts > 0
+    print(f"model: {row['model'][2] / slots * 1e6:.1f} µs CPU per view slot; {other}: "
+          f"{row[f'(model, {other})'][2] / slots * 1e6:.1f} µs; max |Δ raw ê| between them "
+          f"{np.abs(raw_other - raw)[obs].max():.1e}")
     if diff is not None:
         ref = row["(model, nn.Module ref.)"][2]
-        print(f"nn.Module reference: {ref:.2f} CPU s ({ref / row['model'][2]:.2f}× the model stage), "
-              f"max |Δ raw ê| {diff:.2e} (raw outputs span {np.ptp(raw[counts > 0]):.2f})")
+        fp32 = row["model" if resolve_precision(precision) == "fp32" else "(model, fp32)"][2]
+        print(f"nn.Module reference: {ref:.2f} CPU s ({ref / fp32:.2f}× the fp32 flat forward), "
+              f"max |Δ raw ê| against it {diff:.2e} (raw outputs span {np.ptp(raw[counts > 0]):.2f})")
 
 
 def main() -> None:
@@ -195,10 +210,12 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="10 k regions, 60 views")
     ap.add_argument("--reference", action="store_true", help="also time the nn.Module forward (the code before)")
+    ap.add_argument("--precision", choices=("auto", "bf16", "fp32"), default="auto",
+                    help="the model stage's arithmetic (auto: bf16 where the CPU has it); the other is timed beside")
     args = ap.parse_args()
     if args.quick:
         args.regions, args.views = 10_000, 60
-    run(args.regions, args.views, args.seed, args.reference)
+    run(args.regions, args.views, args.seed, args.reference, args.precision)
 
 
 if __name__ == "__main__":

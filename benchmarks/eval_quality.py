@@ -10,7 +10,7 @@ Prints a markdown table and writes ``--json``; ``--picture`` writes the predicte
 one held-out scene.
 
     .venv/bin/python benchmarks/eval_quality.py --data /tmp/qdata [--model M.pt] [--json OUT.json]
-        [--picture docs/quality_heldout.png] [--picture-scene lakeside-21]
+        [--picture docs/quality_heldout.png] [--picture-scene lakeside-21] [--precision auto|bf16|fp32]
 """
 
 from __future__ import annotations
@@ -92,7 +92,7 @@ def _step(removed: str) -> str:
     return "full input" if removed == "none" else "w/o " + removed.removeprefix("+ ")
 
 
-def picture(model, scene: StoredScene, path: Path, table: dict) -> None:
+def picture(model, scene: StoredScene, path: Path, table: dict, precision: str = "auto") -> None:
     """Predicted error (left) beside the true error (right) of one scene, both as within-scene ranks in [0, 1]."""
     import matplotlib
 
@@ -106,7 +106,8 @@ def picture(model, scene: StoredScene, path: Path, table: dict) -> None:
 
     mask = scored_mask(scene)
     c = scene.regions.centres()[mask]
-    pred = score_arrays(model, scene.descriptors[mask], scene.geometry[mask], scene.image[mask], scene.valid[mask])
+    pred = score_arrays(model, scene.descriptors[mask], scene.geometry[mask], scene.image[mask], scene.valid[mask],
+                        precision=precision)
     panels = (("predicted error ê_r (Ours, before splatting)", pred),
               ("true GS error (log10-MSE of the renders)", scene.region_log10_mse[mask]))
     fig, axes = plt.subplots(1, 2, figsize=(11, 5.2), dpi=110, sharex=True, sharey=True, layout="constrained")
@@ -143,6 +144,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--picture", type=Path, help="Write the predicted-vs-true error map PNG here.")
     ap.add_argument("--picture-scene", help="Held-out scene of the picture (default: the first unseen-preset scene).")
     ap.add_argument("--seed", type=int, default=0, help="Seed of the random baseline.")
+    ap.add_argument("--precision", choices=("auto", "bf16", "fp32"), default="auto",
+                    help="Model arithmetic, as `ofs quality predict --precision` (auto: bf16 where the CPU has it).")
     args = ap.parse_args(argv)
     files = sorted((args.data / "ds_heldout").glob("*.npz"))
     if not files:
@@ -159,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     if leaked:
         print(f"error: held-out scenes {leaked} are (or look like) training scenes", file=sys.stderr)
         return 2
-    doc = evaluate(model, scenes, args.seed)
+    doc = evaluate(model, scenes, args.seed, precision=args.precision)
     summary = summarise(doc)
     print(markdown(doc, summary))
     verdict = "meets" if summary["goal_met"] else "does NOT meet"
@@ -174,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
         if want not in names:
             print(f"error: --picture-scene {want} is not among {names}", file=sys.stderr)
             return 2
-        picture(model, scenes[names.index(want)], args.picture, doc["scenes"][want])
+        picture(model, scenes[names.index(want)], args.picture, doc["scenes"][want], args.precision)
     return 0
 
 

@@ -1,12 +1,15 @@
 """From observation rows to model inputs: region descriptors and padded per-view feature tensors.
 
 A region keeps at most ``max_views`` views (largest pixel footprint first, then view index, so the
-choice is deterministic); the rest of its slots are padding marked invalid.
+choice is deterministic); the rest of its slots are padding marked invalid. The padded (N, V, F) feature
+arrays are built on first use: prediction reads the observation rows through ``rows`` instead (100 k
+regions × 32 slots would be 0.5 GB, two thirds of it padding).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -60,12 +63,23 @@ def _shape_features(eig: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class PackedViews:
-    """(N, V, F) arrays per branch, the (N, V) valid mask and the observation row of each slot (−1: padding)."""
+    """The (N, V) valid mask and observation row of each slot (−1: padding; each region's valid slots come
+    first), the per-observation feature rows, and from them the (N, V, F) arrays per branch (zero padding)."""
 
-    geometry: np.ndarray
-    image: np.ndarray
     valid: np.ndarray
     rows: np.ndarray
+    geometry_rows: np.ndarray = field(repr=False)  # (M, G) per observation
+    image_rows: np.ndarray = field(repr=False)  # (M, I)
+
+    @cached_property
+    def geometry(self) -> np.ndarray:
+        """(N, V, G) float32, zeros in padding slots (built on first use)."""
+        return _gather(features=self.geometry_rows, rows=self.rows)
+
+    @cached_property
+    def image(self) -> np.ndarray:
+        """(N, V, I) float32, zeros in padding slots (built on first use)."""
+        return _gather(features=self.image_rows, rows=self.rows)
 
 
 def pack_views(assoc: Association, geometry: np.ndarray, image: np.ndarray, max_views: int = 32) -> PackedViews:
@@ -77,14 +91,13 @@ def pack_views(assoc: Association, geometry: np.ndarray, image: np.ndarray, max_
     starts = np.searchsorted(region, np.arange(n))
     slot = np.arange(len(order)) - starts[region]
     keep = slot < max_views
-    flat, src = region[keep] * max_views + slot[keep], order[keep]
-    rows.reshape(-1)[flat] = src
-    return PackedViews(_gather(features=geometry, flat=flat, src=src, shape=rows.shape),
-                       _gather(features=image, flat=flat, src=src, shape=rows.shape), rows >= 0, rows)
+    rows.reshape(-1)[region[keep] * max_views + slot[keep]] = order[keep]
+    return PackedViews(rows >= 0, rows, geometry, image)
 
 
-def _gather(*, features: np.ndarray, flat: np.ndarray, src: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-    """(N, V, F) float32 features: observation row ``src[k]`` in flat slot ``flat[k]``, zeros in padding slots."""
-    out = np.zeros((shape[0] * shape[1], features.shape[1]), np.float32)
-    out[flat] = features[src]  # integer indices: ~10× faster than a boolean-mask assignment
-    return out.reshape(*shape, features.shape[1])
+def _gather(*, features: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """(N, V, F) float32 features: observation row ``rows[n, v]`` in slot (n, v), zeros where it is −1."""
+    flat = np.flatnonzero(rows.reshape(-1) >= 0)
+    out = np.zeros((rows.size, features.shape[1]), np.float32)
+    out[flat] = features[rows.reshape(-1)[flat]]  # integer indices: ~10× faster than a boolean-mask assignment
+    return out.reshape(*rows.shape, features.shape[1])

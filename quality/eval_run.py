@@ -45,9 +45,10 @@ def scored_mask(scene: StoredScene) -> np.ndarray:
     return np.isfinite(scene.region_log10_mse) & scene.valid.any(1)
 
 
-def evaluate_scene(model: LoadedModel, scene: StoredScene, seed: int = 0, fraction: float = 0.2
-                   ) -> tuple[dict[str, dict[str, float]], list[dict[str, Any]]]:
-    """Ranking table of ours and every baseline, and the cumulative ablation rows, on one scene."""
+def evaluate_scene(model: LoadedModel, scene: StoredScene, seed: int = 0, fraction: float = 0.2,
+                   precision: str = "auto") -> tuple[dict[str, dict[str, float]], list[dict[str, Any]]]:
+    """Ranking table of ours and every baseline, and the cumulative ablation rows, on one scene (ours scored
+    at ``precision``, as ``model_io.score_arrays``)."""
     mask = scored_mask(scene)
     if mask.sum() < 2:
         raise QualityError(f"scene {scene.name}: fewer than 2 regions with a measured error and a view")
@@ -56,7 +57,8 @@ def evaluate_scene(model: LoadedModel, scene: StoredScene, seed: int = 0, fracti
     true = scene.region_log10_mse[mask].astype(float)
     arrays = {"descriptors": scene.descriptors[mask], "geometry": scene.geometry[mask], "image": scene.image[mask]}
     valid = scene.valid[mask]
-    scores = {OURS: score_arrays(model, arrays["descriptors"], arrays["geometry"], arrays["image"], valid)}
+    scores = {OURS: score_arrays(model, arrays["descriptors"], arrays["geometry"], arrays["image"], valid,
+                                 precision=precision)}
     cues = RegionCueTable(**{k: np.asarray(v, float)[mask] for k, v in scene.cues.items()})
     scores.update({name: fn(cues) for name, fn in BASELINES.items()})
     scores["random"] = random_scores(int(mask.sum()), seed)
@@ -67,20 +69,24 @@ def evaluate_scene(model: LoadedModel, scene: StoredScene, seed: int = 0, fracti
             mean = np.asarray(model.scaler.stats[which][0], np.float32)
             arrays[which] = arrays[which].copy()
             arrays[which][..., cols] = mean[cols]
-        s = score_arrays(model, arrays["descriptors"], arrays["geometry"], arrays["image"], valid)
+        s = score_arrays(model, arrays["descriptors"], arrays["geometry"], arrays["image"], valid, precision=precision)
         rows.append({"removed": f"+ {name}", "recall": recall_at(true, s, fraction), "spearman": spearman(true, s)})
     return ranking_table(true, scores, fraction), rows
 
 
-def evaluate(model: LoadedModel, scenes: Sequence[StoredScene], seed: int = 0) -> dict[str, Any]:
+def evaluate(model: LoadedModel, scenes: Sequence[StoredScene], seed: int = 0, precision: str = "auto"
+             ) -> dict[str, Any]:
     """Per-scene and mean tables and the ablation (per scene and mean), as one JSON-ready document."""
     per_scene, ablations = {}, {}
     for scene in scenes:
-        per_scene[scene.name], ablations[scene.name] = evaluate_scene(model, scene, seed)
+        per_scene[scene.name], ablations[scene.name] = evaluate_scene(model, scene, seed, precision=precision)
     steps = [r["removed"] for r in next(iter(ablations.values()))]
     mean_rows = [{"removed": step, **{m: float(np.mean([ablations[s][k][m] for s in ablations]))
                                       for m in ("recall", "spearman")}} for k, step in enumerate(steps)]
+    from ofs_mission.quality.inference import resolve_precision
+
     return {"schema": "ofs.quality-eval/1", "model": model.card.get("name", model.path.name),
+            "precision": resolve_precision(precision),
             "regions": {s.name: int(scored_mask(s).sum()) for s in scenes},
             "scenes": per_scene, "mean": mean_table(list(per_scene.values())),
             "ablation": {"order": list(ABLATION_ORDER), "mean": mean_rows, "scenes": ablations}}

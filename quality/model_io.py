@@ -5,6 +5,8 @@ Inference groups regions by their number of valid views, so no batch holds a pad
 transformer's cost is per view slot), and runs the batches through ``inference.FlatPredictor`` (the same
 weights and operations as ``QualityPredictor`` in eval mode, written as large flat matrix products) under
 ``torch.inference_mode`` on a fixed number of worker threads (default 2), one intra-op thread each.
+``precision="auto"`` (the default) runs the large products in bfloat16 where the CPU has native bfloat16
+(AMX / AVX512-BF16), else float32; ``"fp32"`` forces float32 (``inference.resolve_precision``).
 """
 
 from __future__ import annotations
@@ -62,50 +64,73 @@ def load_model(path: Path) -> LoadedModel:
 
 
 def predict_regions(model: LoadedModel, samples: SceneSamples, threads: int = 2, batch_slots: int = 4096,
-                    precision: str = "fp32") -> np.ndarray:
+                    precision: str = "auto") -> np.ndarray:
     """ê_r in [0, 1] for every region of ``samples`` (``UNOBSERVED_ERROR`` for regions without a valid view)."""
+    return np.clip(raw_regions(model, samples, threads, batch_slots, precision), 0.0, 1.0)
+
+
+def raw_regions(model: LoadedModel, samples: SceneSamples, threads: int = 2, batch_slots: int = 4096,
+                precision: str = "auto") -> np.ndarray:
+    """``predict_regions`` unclipped. Reads each batch's observation rows straight from the feature rows through
+    ``packed.rows`` (valid slots first), so the padded (N, V, F) arrays are never built; same numbers as
+    ``raw_scores`` on them."""
     p = samples.packed
-    return score_arrays(model, samples.descriptors, p.geometry, p.image, p.valid, threads, batch_slots, precision)
+
+    def fetch(part: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
+        rows = p.rows[part, :width]
+        return p.geometry_rows[rows], p.image_rows[rows]
+
+    return _scores(model, samples.descriptors, p.valid.sum(1), fetch, threads, batch_slots, precision)
 
 
 def score_arrays(model: LoadedModel, descriptors: np.ndarray, geometry: np.ndarray, image: np.ndarray,
-                 valid: np.ndarray, threads: int = 2, batch_slots: int = 4096, precision: str = "fp32"
+                 valid: np.ndarray, threads: int = 2, batch_slots: int = 4096, precision: str = "auto"
                  ) -> np.ndarray:
     """ê_r in [0, 1] of packed arrays (``raw_scores``, clipped); ``UNOBSERVED_ERROR`` for regions without a view."""
     return np.clip(raw_scores(model, descriptors, geometry, image, valid, threads, batch_slots, precision), 0.0, 1.0)
 
 
 def raw_scores(model: LoadedModel, descriptors: np.ndarray, geometry: np.ndarray, image: np.ndarray,
-               valid: np.ndarray, threads: int = 2, batch_slots: int = 4096, precision: str = "fp32") -> np.ndarray:
+               valid: np.ndarray, threads: int = 2, batch_slots: int = 4096, precision: str = "auto") -> np.ndarray:
     """The model's output per region, unclipped, bucketed by view count (``UNOBSERVED_ERROR`` without a view).
 
     Regions with the same number of valid views share batches of about ``batch_slots`` view slots, so no
     slot is padding; ``threads`` workers (one intra-op thread each, no fork-join between the small
-    operations) take the batches. ``precision="bf16"`` runs the matrix products under bfloat16 autocast
-    (outputs within ~1e-3; not the default, so results do not depend on the CPU)."""
-    import torch
-
-    from ofs_mission.quality.inference import FlatPredictor
-
-    if precision not in ("fp32", "bf16"):
-        raise QualityError(f"precision must be fp32 or bf16, got {precision!r}")
+    operations) take the batches. ``precision``: ``"auto"``, ``"bf16"`` or ``"fp32"`` (``FlatPredictor``;
+    bf16 moves raw outputs by ≲ 1e-3, float32 by ≲ 1e-6 against the module)."""
     valid = np.asarray(valid, bool)
     counts = valid.sum(1)
-    out = np.full(len(counts), UNOBSERVED_ERROR, np.float64)
     slots = _valid_first(valid, counts)  # (N, V) slot order with each region's valid slots first
-    flat = FlatPredictor(model.model)
+
+    def fetch(part: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
+        if slots is None:
+            return geometry[part, :width], image[part, :width]
+        cols = slots[part, :width]
+        return geometry[part[:, None], cols], image[part[:, None], cols]
+
+    return _scores(model, descriptors, counts, fetch, threads, batch_slots, precision)
+
+
+def _scores(model: LoadedModel, descriptors: np.ndarray, counts: np.ndarray, fetch: Any, threads: int,
+            batch_slots: int, precision: str) -> np.ndarray:
+    """Raw ê_r per region; ``fetch(part, width)`` gives the (B, width, G) and (B, width, I) views of a batch."""
+    import torch
+
+    from ofs_mission.quality.inference import PRECISIONS, FlatPredictor
+
+    if precision not in PRECISIONS:
+        raise QualityError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    out = np.full(len(counts), UNOBSERVED_ERROR, np.float64)
+    flat = FlatPredictor(model.model, precision)
     jobs = [part for width in np.unique(counts[counts > 0])
             for part in _batches(np.flatnonzero(counts == width), int(width), batch_slots)]
 
     def run(part: np.ndarray) -> None:
-        width = int(counts[part[0]])
-        cols = slots[part, :width] if slots is not None else slice(0, width)
-        rows = part[:, None] if slots is not None else part
+        g, i = fetch(part, int(counts[part[0]]))
         s = model.scaler
-        with torch.inference_mode(), _autocast(precision):
-            res = flat(s.apply("descriptors", descriptors[part]), s.apply("geometry", geometry[rows, cols]),
-                       s.apply("image", image[rows, cols]))
-        out[part] = res.float().numpy()
+        with torch.inference_mode():
+            res = flat(s.apply("descriptors", descriptors[part]), s.apply("geometry", g), s.apply("image", i))
+        out[part] = res.numpy()
 
     jobs.sort(key=lambda part: -len(part) * int(counts[part[0]]))  # most slots first: workers finish together
     _run_parallel(run, jobs, max(1, threads))
@@ -123,14 +148,6 @@ def _batches(idx: np.ndarray, width: int, batch_slots: int) -> list[np.ndarray]:
     """``idx`` split into near-equal batches of at most ``batch_slots // width`` regions."""
     n = max(1, -(-len(idx) * width // max(batch_slots, 1)))
     return [part for part in np.array_split(idx, n) if len(part)]
-
-
-def _autocast(precision: str) -> Any:
-    import contextlib
-
-    import torch
-
-    return torch.autocast("cpu", dtype=torch.bfloat16) if precision == "bf16" else contextlib.nullcontext()
 
 
 def _run_parallel(fn: Any, jobs: list[np.ndarray], threads: int) -> None:

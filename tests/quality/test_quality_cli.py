@@ -9,6 +9,7 @@ import torch
 from ofs_mission.cli import main
 from ofs_mission.quality import predict as predict_mod
 from ofs_mission.quality.dataset_dir import load_dataset
+from ofs_mission.quality.errors import QualityError
 from ofs_mission.quality.eval_run import ablation_groups, scored_mask
 from ofs_mission.quality.metrics import recall_at, spearman
 from ofs_mission.quality.model_io import load_model, score_arrays
@@ -52,6 +53,7 @@ def test_eval_reports_ours_every_baseline_and_the_ablation(tiny_ds, small_model,
     out = tmp_path / "eval.json"
     assert main(["quality", "eval", str(small_model), str(tiny_ds), "-o", str(out)]) == 0
     doc = json.loads(out.read_text())
+    assert doc["precision"] in ("bf16", "fp32")  # auto: what this CPU has
     assert set(doc["mean"]) == {"ours", "confidence-only", "coverage", "sfm-support", "swiftmap", "random"}
     assert all(0 <= m["recall"] <= 1 and -1 <= m["spearman"] <= 1 for m in doc["mean"].values())
     assert [r["removed"] for r in doc["ablation"]["mean"]] == [
@@ -70,6 +72,11 @@ def test_eval_reports_ours_every_baseline_and_the_ablation(tiny_ds, small_model,
     assert doc["ablation"]["mean"][-1]["spearman"] == pytest.approx(spearman(true, ablated))
     assert doc["ablation"]["mean"][-1]["recall"] == pytest.approx(recall_at(true, ablated))
     assert doc["ablation"]["mean"][1]["spearman"] != doc["ablation"]["mean"][0]["spearman"]  # the image inputs count
+    fp32 = tmp_path / "eval32.json"
+    assert main(["quality", "eval", str(small_model), str(tiny_ds), "--precision", "fp32", "-o", str(fp32)]) == 0
+    doc32 = json.loads(fp32.read_text())
+    assert doc32["precision"] == "fp32"
+    assert abs(doc32["mean"]["ours"]["spearman"] - doc["mean"]["ours"]["spearman"]) < 0.01
 
 
 def test_predict_writes_four_files_that_the_planner_reads(tiny_run, small_model, tmp_path):
@@ -89,6 +96,39 @@ def test_predict_writes_four_files_that_the_planner_reads(tiny_run, small_model,
     assert r.paths["map_png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     again = predict_quality(tiny_run / "geometry", tiny_run / "captures", tmp_path / "p2", model_path=small_model)
     np.testing.assert_array_equal(again.errors, r.errors)
+
+
+def test_predict_precision_option_fp32_and_bf16_give_the_same_files(tiny_run, small_model, tmp_path, capsys):
+    base = ["quality", "predict", str(tiny_run / "geometry"), "--captures", str(tiny_run / "captures"),
+            "--model", str(small_model), "--json"]
+    docs = {}
+    for precision in ("fp32", "bf16"):
+        out = tmp_path / precision
+        assert main([*base, "--precision", precision, "-o", str(out)]) == 0
+        assert json.loads(capsys.readouterr().out)["precision"] == precision
+        docs[precision] = (json.loads((out / OUTPUT_NAMES["regions_json"]).read_text()),
+                           json.loads((out / OUTPUT_NAMES["targets"]).read_text()))
+        assert sorted(p.name for p in out.iterdir()) == sorted(OUTPUT_NAMES.values())
+    (r32, t32), (r16, t16) = docs["fp32"], docs["bf16"]
+    assert r32["quality"]["precision"] == "fp32" and t16["quality"]["precision"] == "bf16"
+    for a, b in ((r32, r16), (t32, t16)):  # same structure: keys, region ids and order
+        assert a.keys() == b.keys() and len(a["regions"]) == len(b["regions"])
+        assert [(x["id"], sorted(x)) for x in a["regions"]] == [(y["id"], sorted(y)) for y in b["regions"]]
+    e32, e16 = (np.array([x["error"] for x in t["regions"]]) for t in (t32, t16))
+    assert np.abs(e32 - e16).max() <= 5e-3 and np.abs(e32 - e16).max() > 0  # bf16 ran, within tolerance
+    assert spearman(e32, e16) > 0.99
+
+
+def test_predict_refuses_an_unknown_precision(tiny_run, small_model, tmp_path, capsys):
+    out = tmp_path / "out"
+    code = main(["quality", "predict", str(tiny_run / "geometry"), "--captures", str(tiny_run / "captures"),
+                 "--model", str(small_model), "--precision", "fp16", "-o", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and not out.exists()
+    assert err.startswith("error: ") and "\n" not in err and "fp16" in err
+    with pytest.raises(QualityError, match="precision must be one of auto, bf16, fp32"):
+        predict_quality(tiny_run / "geometry", tiny_run / "captures", out, model_path=small_model, precision="fp16")
+    assert not out.exists()
 
 
 def test_missing_bundled_model_is_refused(tiny_run, tmp_path, monkeypatch, capsys):

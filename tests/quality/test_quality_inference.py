@@ -1,5 +1,6 @@
-"""The fast prediction path gives the bundled model's numbers: flat batched forward against a per-region
-reference forward of ``QualityPredictor``, vectorised packing and descriptors, and the compact JSON writers."""
+"""The fast prediction path gives the bundled model's numbers: flat batched forward (float32 and bfloat16)
+against a per-region reference forward of ``QualityPredictor``, vectorised packing and descriptors, and the
+compact JSON writers."""
 
 import json
 from dataclasses import replace
@@ -10,9 +11,11 @@ import pytest
 import torch
 
 from ofs_mission.fileio import NonFiniteJSONError, strict_json_dumps
-from ofs_mission.quality import outputs, regions_io
+from ofs_mission.quality import inference, outputs, regions_io
 from ofs_mission.quality.batching import _shape_features
-from ofs_mission.quality.model_io import UNOBSERVED_ERROR, load_model, raw_scores, score_arrays
+from ofs_mission.quality.errors import QualityError
+from ofs_mission.quality.metrics import spearman
+from ofs_mission.quality.model_io import UNOBSERVED_ERROR, load_model, predict_regions, raw_scores, score_arrays
 from ofs_mission.quality.regions import build_regions
 from ofs_mission.quality.training import from_payload, read_checkpoint
 
@@ -59,11 +62,12 @@ def test_bundled_model_batched_path_equals_per_region_forward(bundled, front):
     counts = [0, 1, 2, 3, 5, 8, 10, 10, 10, 11, 17, 32, 32, 1, 4, 10, 0, 24]
     d, g, i, valid = _inputs(bundled, counts, front=front)
     ref = _reference(bundled, d, g, i, valid)
-    got = raw_scores(bundled, d, g, i, valid, batch_slots=40)  # several batches per view count
+    got = raw_scores(bundled, d, g, i, valid, batch_slots=40, precision="fp32")  # several batches per view count
     assert np.abs(got - ref).max() <= 1e-4
     assert np.ptp(ref[valid.any(1)]) > 0.05  # the check is not on a constant output
     assert got[0] == got[16] == UNOBSERVED_ERROR
-    np.testing.assert_array_equal(score_arrays(bundled, d, g, i, valid), np.clip(got, 0, 1))
+    np.testing.assert_array_equal(score_arrays(bundled, d, g, i, valid, batch_slots=40, precision="fp32"),
+                                  np.clip(got, 0, 1))
     # and the padded whole-batch forward the model was trained with (masking, NaN padding zeroed)
     obs = valid.any(1)
     s = bundled.scaler
@@ -76,10 +80,96 @@ def test_bundled_model_batched_path_equals_per_region_forward(bundled, front):
 def test_worker_count_does_not_change_the_numbers(bundled):
     d, g, i, valid = _inputs(bundled, [3, 7, 7, 12, 1, 9, 9, 9, 20, 2] * 3, seed=1)
     before = torch.get_num_threads()
-    one = raw_scores(bundled, d, g, i, valid, threads=1, batch_slots=30)
-    two = raw_scores(bundled, d, g, i, valid, threads=2, batch_slots=30)
-    np.testing.assert_array_equal(one, two)
+    for precision in ("fp32", "bf16"):
+        one = raw_scores(bundled, d, g, i, valid, threads=1, batch_slots=30, precision=precision)
+        two = raw_scores(bundled, d, g, i, valid, threads=2, batch_slots=30, precision=precision)
+        np.testing.assert_array_equal(one, two)
     assert torch.get_num_threads() == before  # the caller's thread setting is restored
+
+
+BF16_TOLERANCE = 5e-3  # raw ê_r; the bundled model's held-out outputs span 1–135 and move by ≤ 5e-4
+
+
+@pytest.mark.parametrize("front", [True, False])
+def test_bf16_path_agrees_with_the_per_region_forward(bundled, front):
+    counts = [0, 1, 2, 3, 5, 8, 10, 10, 10, 11, 17, 32, 32, 1, 4, 10, 0, 24] * 3
+    d, g, i, valid = _inputs(bundled, counts, seed=2, front=front)
+    ref = _reference(bundled, d, g, i, valid)
+    got = raw_scores(bundled, d, g, i, valid, batch_slots=40, precision="bf16")
+    fp32 = raw_scores(bundled, d, g, i, valid, batch_slots=40, precision="fp32")
+    obs = valid.any(1)
+    err = np.abs(got - ref)[obs]
+    assert err.max() <= BF16_TOLERANCE
+    assert err.max() > np.abs(fp32 - ref)[obs].max()  # it did run in bfloat16 (float32 is ≤ 1e-6 here)
+    assert got[0] == got[16] == UNOBSERVED_ERROR
+    assert spearman(ref[obs], got[obs]) > 0.999  # the ranking survives (random inputs: many near-ties)
+
+
+def test_bf16_on_a_cpu_without_native_bfloat16(bundled, monkeypatch):
+    d, g, i, valid = _inputs(bundled, [3, 7, 12, 1, 9, 20, 2, 32], seed=3)
+    native = raw_scores(bundled, d, g, i, valid, precision="bf16")
+    monkeypatch.setattr(inference, "native_bf16", lambda: False)
+    assert inference.resolve_precision("auto") == "fp32"
+    np.testing.assert_array_equal(raw_scores(bundled, d, g, i, valid),  # auto falls back to float32 exactly
+                                  raw_scores(bundled, d, g, i, valid, precision="fp32"))
+    emulated = raw_scores(bundled, d, g, i, valid, precision="bf16")  # asked for: torch's own bfloat16 kernels
+    assert np.abs(emulated - native).max() <= BF16_TOLERANCE
+    assert inference.FlatPredictor(bundled.model, "auto").precision == "fp32"
+
+
+def test_auto_precision_follows_the_cpu(monkeypatch):
+    monkeypatch.setattr(inference, "native_bf16", lambda: True)
+    assert inference.resolve_precision("auto") == "bf16"
+    assert inference.resolve_precision("fp32") == "fp32" and inference.resolve_precision("bf16") == "bf16"
+    with pytest.raises(ValueError, match="precision must be one of auto, bf16, fp32"):
+        inference.resolve_precision("fp16")
+
+
+def test_unknown_precision_is_a_quality_error(bundled):
+    d, g, i, valid = _inputs(bundled, [3, 4], seed=4)
+    with pytest.raises(QualityError, match="precision must be one of"):
+        raw_scores(bundled, d, g, i, valid, precision="int8")
+
+
+def test_self_attention_matches_sdpa_with_padding_rows():
+    torch.manual_seed(0)
+    b, v, heads, hd = 5, 7, 4, 8
+    qkv = torch.randn(b * v, 3 * heads * hd)
+    scale = torch.cat([torch.full((heads * hd,), hd ** -0.5), torch.ones(2 * heads * hd)])  # q pre-scaled
+    out = inference._self_attention(qkv * scale, b, v, heads, b * v + 9)
+    q, k, val = (t.transpose(1, 2) for t in qkv.view(b, v, 3, heads, hd).unbind(2))
+    want = torch.nn.functional.scaled_dot_product_attention(q, k, val).transpose(1, 2).reshape(b * v, heads * hd)
+    assert out.shape == (b * v + 9, heads * hd)
+    torch.testing.assert_close(out[:b * v], want, atol=1e-6, rtol=1e-5)
+    assert torch.equal(out[b * v:], torch.zeros(9, heads * hd))
+
+
+def test_predict_regions_reads_rows_without_building_the_padded_arrays(bundled):
+    from types import SimpleNamespace
+
+    from ofs_mission.quality.association import Association
+    from ofs_mission.quality.batching import pack_views
+
+    rng = np.random.default_rng(5)
+    n, views = 60, 40
+    pairs = sorted({(int(r), int(v)) for r, v in zip(rng.integers(0, n, 700), rng.integers(0, views, 700),
+                                                      strict=True)})
+    region, view = (np.array(x) for x in zip(*pairs, strict=True))
+    m = len(region)
+    assoc = Association(region=region, view=view, uv=np.zeros((m, 2)), depth_m=np.ones(m),
+                        footprint_px=rng.uniform(3, 30, m), box=np.zeros((m, 4), int), n_regions=n + 2)
+    d, g, i, _ = _inputs(bundled, [1] * m, seed=6)
+    packed = pack_views(assoc, g[:, 0], i[:, 0], max_views=8)  # some regions have more than 8 views
+    desc = _inputs(bundled, [1] * (n + 2), seed=7)[0]
+    for precision in ("fp32", "bf16"):
+        got = predict_regions(bundled, SimpleNamespace(packed=packed, descriptors=desc), batch_slots=64,
+                              precision=precision)
+        assert "geometry" not in packed.__dict__ and "image" not in packed.__dict__  # never padded
+        want = score_arrays(bundled, desc, packed.geometry, packed.image, packed.valid, batch_slots=64,
+                            precision=precision)
+        np.testing.assert_array_equal(got, want)
+        del packed.__dict__["geometry"], packed.__dict__["image"]
+    assert (got[-2:] == UNOBSERVED_ERROR).all() and packed.valid.sum(1).max() == 8
 
 
 def test_bundled_model_file_round_trips_to_the_same_weights(bundled):
