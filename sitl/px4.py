@@ -102,7 +102,8 @@ def px4_parameters(mission: Mission) -> dict[str, str]:
         # SIH's drag makes it fly a sideways-looking (E/W) oblique strip rolled 40-55°, where every lateral correction
         # turns the heading, and the heading decides that strip's front overlap; PX4's default yaw weight (0.4) gives
         # way to roll/pitch there. With 1, an E/W strip's first photo was off by a median 0.18° over 11 SITL flights
-        # (0.95° over 3 without), but still up to 2.1° after a fast entry (tests/sitl/test_px4_runner.py)
+        # (0.95° over 3 without), but still up to 2.1° after a fast entry; the export now flies them nose first with the
+        # gimbal yawed (adapters/mavlink/items.py ``flown_heading``); the weight is kept (not re-measured since)
         "MC_YAW_WEIGHT": 1.0,
         "COM_RCL_EXCEPT": 4, "NAV_DLL_ACT": 0,  # no RC and no GCS link loss action in a dry run
     }

@@ -118,7 +118,7 @@ def telemetry_to_flight(tel: Telemetry, mission: Mission, sortie_index: int) -> 
 
 
 class _Track:
-    """Positions with heading and gimbal pitch, interpolated at any boot time."""
+    """Positions with camera heading and gimbal pitch, interpolated at any boot time."""
 
     def __init__(self, pos: list[tuple[float, Any]], tel: Telemetry) -> None:
         self.t = np.array([m.time_boot_ms / 1000.0 for _, m in pos])
@@ -127,22 +127,36 @@ class _Track:
         self.alt = np.array([m.relative_alt / 1000.0 for _, m in pos])
         att = tel.of_type("ATTITUDE")
         if att:
-            yaw_t = np.array([m.time_boot_ms / 1000.0 for _, m in att])
-            yaw = np.array([math.degrees(m.yaw) % 360.0 for _, m in att])
-            self.heading = _hold(yaw_t, yaw, self.t)
+            self._nose_t = np.array([m.time_boot_ms / 1000.0 for _, m in att])
+            self._nose = np.array([math.degrees(m.yaw) % 360.0 for _, m in att])
         else:
-            self.heading = np.array([(m.hdg / 100.0) % 360.0 if m.hdg != 65535 else 0.0 for _, m in pos])
-        g_t, g_pitch = _gimbal_series(tel)
-        self.pitch = _hold(g_t, g_pitch, self.t) if len(g_t) else np.full(len(self.t), -90.0)
-        self._g = (g_t, g_pitch)
+            self._nose_t = self.t
+            self._nose = np.array([(m.hdg / 100.0) % 360.0 if m.hdg != 65535 else 0.0 for _, m in pos])
+        self._g_t, self._g_pitch, self._g_yaw, self._g_earth = _gimbal_series(tel)
+        self.heading = self.camera_heading(self.t)
+        self.pitch = self.gimbal_pitch(self.t)
+
+    def camera_heading(self, at_t: np.ndarray) -> np.ndarray:
+        """Where the camera looks: the vehicle's heading plus the gimbal's yaw right of the nose (0 unless a strip is
+        flown nose first with the camera yawed across it, adapters/mavlink/items.py ``flown_heading``), or the
+        gimbal's earth-frame yaw where it reports one. Looking straight down (pitch below −89°) the Z-Y-X yaw is
+        undefined (it is the image's roll): the nose's heading."""
+        nose = _hold(self._nose_t, self._nose, at_t)
+        if not len(self._g_t):
+            return nose
+        yaw, earth = _hold(self._g_t, self._g_yaw, at_t), _hold(self._g_t, self._g_earth, at_t)
+        down = _hold(self._g_t, self._g_pitch, at_t) < NADIR_PITCH_DEG
+        return np.where(down, nose, np.where(earth, yaw, nose + yaw)) % 360.0
+
+    def gimbal_pitch(self, at_t: np.ndarray) -> np.ndarray:
+        """Gimbal pitch (°) at each time; −90 without gimbal telemetry."""
+        return _hold(self._g_t, self._g_pitch, at_t) if len(self._g_t) else np.full(len(at_t), -90.0)
 
     def at(self, t: float) -> tuple[float, float, float, float, float]:
-        """(lat, lon, alt, heading, pitch) at boot time ``t`` (linear in position, hold in attitude)."""
+        """(lat, lon, alt, camera heading, pitch) at boot time ``t`` (linear in position, hold in attitude)."""
         lat, lon, alt = (float(np.interp(t, self.t, v)) for v in (self.lat, self.lon, self.alt))
-        i = max(0, int(np.searchsorted(self.t, t, side="right")) - 1)
-        g_t, g_pitch = self._g
-        pitch = float(_hold(g_t, g_pitch, np.array([t]))[0]) if len(g_t) else -90.0
-        return lat, lon, alt, float(self.heading[i]), pitch
+        at_t = np.array([t])
+        return lat, lon, alt, float(self.camera_heading(at_t)[0]), float(self.gimbal_pitch(at_t)[0])
 
 
 def _hold(src_t: np.ndarray, values: np.ndarray, at_t: np.ndarray) -> np.ndarray:
@@ -151,17 +165,28 @@ def _hold(src_t: np.ndarray, values: np.ndarray, at_t: np.ndarray) -> np.ndarray
     return values[idx]
 
 
-def _gimbal_series(tel: Telemetry) -> tuple[np.ndarray, np.ndarray]:
-    """Gimbal pitch over time from GIMBAL_DEVICE_ATTITUDE_STATUS (quaternion) or MOUNT_ORIENTATION."""
+NADIR_PITCH_DEG = -89.0  # below this a gimbal quaternion's yaw is degenerate
+GIMBAL_YAW_LOCK, GIMBAL_YAW_IN_VEHICLE_FRAME, GIMBAL_YAW_IN_EARTH_FRAME = 16, 32, 64  # GIMBAL_DEVICE_FLAGS
+
+
+def _gimbal_series(tel: Telemetry) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Gimbal (time, pitch, yaw, yaw-in-earth-frame) from GIMBAL_DEVICE_ATTITUDE_STATUS (quaternion, Z-Y-X angles;
+    its yaw is earth-frame under YAW_LOCK or YAW_IN_EARTH_FRAME, else right of the nose) or MOUNT_ORIENTATION (yaw
+    relative to the vehicle). PX4 1.16's AUX gimbal output reports flags 12 (roll, pitch lock): vehicle-frame yaw."""
     out = []
     for t, m in tel.messages:
         kind = m.get_type()
         if kind == "GIMBAL_DEVICE_ATTITUDE_STATUS":
             w, x, y, z = m.q
-            out.append((t, math.degrees(math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x)))))))
+            pitch = math.degrees(math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x)))))
+            yaw = math.degrees(math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+            flags = int(m.flags)
+            earth = bool(flags & GIMBAL_YAW_IN_EARTH_FRAME or (flags & GIMBAL_YAW_LOCK
+                                                              and not flags & GIMBAL_YAW_IN_VEHICLE_FRAME))
+            out.append((t, pitch, yaw, earth))
         elif kind == "MOUNT_ORIENTATION":
-            out.append((t, float(m.pitch)))
-    return np.array([t for t, _ in out]), np.array([p for _, p in out])
+            out.append((t, float(m.pitch), float(m.yaw), False))
+    return tuple(np.array([r[k] for r in out]) for k in range(4))  # type: ignore[return-value]
 
 
 def _trigger_times(tel: Telemetry) -> list[tuple[float, tuple[float, float, float] | None]]:

@@ -3,8 +3,9 @@
 Frames follow MAVLink's convention that PX4 enforces (survey-planning.md, "How PX4 treats mission
 items"): positional items in MAV_FRAME_GLOBAL_RELATIVE_ALT_INT (6), DO_*, camera, gimbal and RTL items in
 MAV_FRAME_MISSION (2) — a DO item in frame 6 makes PX4 answer MAV_MISSION_UNSUPPORTED. Heading goes in
-NAV_WAYPOINT param 4 (PX4 takes no CONDITION_YAW in missions). Params are float32 on the wire, so they are
-rounded to float32 here and a read-back compares exactly.
+NAV_WAYPOINT param 4 (PX4 takes no CONDITION_YAW in missions); on PX4 an oblique looking across its strip flies
+nose along the strip with the camera yawed to its look (DO_GIMBAL_MANAGER_PITCHYAW param 2, see ``flown_heading``).
+Params are float32 on the wire, so they are rounded to float32 here and a read-back compares exactly.
 """
 
 from __future__ import annotations
@@ -51,9 +52,14 @@ RUNIN_M = 15.0  # a run-in on the strip's line before its entry: PX4 corners the
 # strip starts came out 1.3-2.0 points short; from 15 m on they are within ≈ 1 m (QGC's multirotor turnaround is 10 m)
 RUNIN_ACCEPTANCE_M = 5.0  # NAV_WAYPOINT p2 of a 15 m run-in: PX4 may turn onto the line 5 m early (faster corners,
 # the straight 10 m still settle it); with the 2 m default the longer run-in added 3-5 % to a nadir sortie in SITL
-RUNIN_CROSS_M = 6.0  # the run-in of an oblique looking across its track: its front overlap hangs on the heading, and
-# the heading swings 1-2° when PX4 passes a waypoint fast and rolled hard (sideways flight); after 6 m the entry is
-# passed at 3-4 m/s, after 12-18 m at 7 m/s, where the first photo pair lost 1.4-3.4 points (SITL, 3 of 3 flights)
+RUNIN_HOLD_S = 1.0  # NAV_WAYPOINT p1 on an oblique strip's run-in (accepted at PX4's NAV_ACC_RAD): PX4 stops there on
+# the line and flies the strip from rest. Obliques fly up to 15 m/s, where SIH tilts 50-55° and the turn onto the
+# line leaves it 1-2 m off for the first photos; nadir strips (≤ 8 m/s here) corner through, turned onto 5 m early
+ACROSS_TRACK_DEG = 45.0  # an oblique looking more than this off its flight line looks across it (E/W on N-S lines)
+# PX4 flies such a strip along its line, nose on the track, with the camera yawed to its look azimuth
+# (DO_GIMBAL_MANAGER_PITCHYAW p2, yaw in the vehicle frame), not sideways headed where it looks: rolled 40-55° in
+# sideways flight (SIH's drag), every lateral correction turned the heading 1-2° at the strip starts, and the heading
+# decides such a strip's front overlap (first pairs 1.9-3.4 points short in SITL); flown nose first it holds ±0.3°
 
 
 def f32(value: float) -> float:
@@ -118,7 +124,7 @@ class _Builder:
         self.firmware = firmware
         self.items: list[MissionItem] = []
         self.speed: float | None = None
-        self.pitch: float | None = None
+        self.pitch: tuple[float, float] | None = None  # (pitch, yaw) last commanded
 
     def add(self, command: int, frame: int, params: tuple[float, ...] = (), x: int = 0, y: int = 0,
             z: float = 0.0) -> None:
@@ -142,15 +148,16 @@ class _Builder:
             self.do(DO_CHANGE_SPEED, 1.0, speed_m_s, -1.0, 0.0)
             self.speed = speed_m_s
 
-    def gimbal(self, pitch_deg: float) -> None:
-        """Point the camera: DO_GIMBAL_MANAGER_PITCHYAW on PX4, DO_MOUNT_CONTROL on ArduPilot (on change)."""
-        if self.pitch is not None and abs(self.pitch - pitch_deg) < 1e-3:
+    def gimbal(self, pitch_deg: float, yaw_deg: float = 0.0) -> None:
+        """Point the camera (on change): DO_GIMBAL_MANAGER_PITCHYAW on PX4 (pitch earth-frame, ``yaw_deg`` right of
+        the nose, in the vehicle frame), DO_MOUNT_CONTROL on ArduPilot (pitch only)."""
+        if self.pitch is not None and abs(self.pitch[0] - pitch_deg) < 1e-3 and abs(self.pitch[1] - yaw_deg) < 1e-3:
             return
         if self.firmware == "px4" and self.pitch is None:
             self.do(DO_GIMBAL_MANAGER_CONFIGURE, -2.0, -2.0, -1.0, -1.0)
-        self.pitch = pitch_deg
+        self.pitch = (pitch_deg, yaw_deg)
         if self.firmware == "px4":
-            self.do(DO_GIMBAL_MANAGER_PITCHYAW, pitch_deg, 0.0, math.nan, math.nan, x=GIMBAL_FLAGS_ROLL_PITCH_LOCK)
+            self.do(DO_GIMBAL_MANAGER_PITCHYAW, pitch_deg, yaw_deg, math.nan, math.nan, x=GIMBAL_FLAGS_ROLL_PITCH_LOCK)
         else:
             self.do(DO_MOUNT_CONTROL, pitch_deg, 0.0, 0.0, 0.0, z=MOUNT_MODE_MAVLINK_TARGETING)
 
@@ -203,12 +210,40 @@ def runout_m(leg: Leg) -> float:
 
 
 def runin_m(leg: Leg) -> float:
-    """Run-in before a PX4 strip's entry: ``RUNIN_CROSS_M`` for an oblique that looks across its track (more than
-    45° off it), else ``RUNIN_M`` (nadir looks along the flight heading)."""
+    """Run-in before a PX4 strip's entry (every strip is flown nose first along its line, see ``flown_heading``)."""
+    return RUNIN_M
+
+
+def runin_hold_and_acceptance(leg: Leg) -> tuple[float, float]:
+    """NAV_WAYPOINT (p1 hold s, p2 acceptance m) of a PX4 run-in: obliques stop there (``RUNIN_HOLD_S``, p2 = 0:
+    NAV_ACC_RAD), nadir strips turn onto their line ``RUNIN_ACCEPTANCE_M`` early."""
+    return (RUNIN_HOLD_S, 0.0) if leg.gimbal_pitch_deg > -80.0 else (0.0, RUNIN_ACCEPTANCE_M)
+
+
+def _track_deg(leg: Leg) -> float:
+    """Azimuth (°) of the strip from its entry to its exit."""
     a, b = leg.waypoints[0], leg.waypoints[-1]
-    track = math.degrees(math.atan2((b.lon_deg - a.lon_deg) * math.cos(math.radians(a.lat_deg)), b.lat_deg - a.lat_deg))
-    across = abs(math.sin(math.radians(leg.look_azimuth_deg - track))) > math.sin(math.radians(45.0))
-    return RUNIN_CROSS_M if across and leg.gimbal_pitch_deg > -80.0 else RUNIN_M
+    return math.degrees(math.atan2((b.lon_deg - a.lon_deg) * math.cos(math.radians(a.lat_deg)), b.lat_deg - a.lat_deg))
+
+
+def looks_across_track(leg: Leg) -> bool:
+    """True for an oblique whose camera looks more than ``ACROSS_TRACK_DEG`` off its flight line."""
+    off = abs(math.sin(math.radians(leg.look_azimuth_deg - _track_deg(leg))))
+    return leg.length_m > 0 and leg.gimbal_pitch_deg > -80.0 and off > math.sin(math.radians(ACROSS_TRACK_DEG))
+
+
+def flown_heading(b: _Builder, leg: Leg, heading_deg: float) -> tuple[float, float]:
+    """(vehicle heading, gimbal yaw right of the nose) a strip waypoint is flown with: on PX4 an oblique that looks
+    across its track heads along the line (the way that keeps the camera yawed right, 0-180°) with the gimbal yawed
+    to the look azimuth; every other strip heads where it looks, gimbal yaw 0."""
+    if b.firmware != "px4" or not looks_across_track(leg):
+        return heading_deg, 0.0
+    track = round(_track_deg(leg), 2)  # to 0.01°: the strips of one direction get one gimbal command
+    for nose in (track, track + 180.0):
+        yaw = round((leg.look_azimuth_deg - nose) % 360.0, 2)
+        if yaw < 180.0:
+            return nose % 360.0, yaw
+    return track % 360.0, 0.0  # unreachable: one of the two noses has the look within 0-180° to its right
 
 
 def _along_strip(leg: Leg, from_exit: bool, metres: float) -> tuple[float, float]:
@@ -224,18 +259,20 @@ def _along_strip(leg: Leg, from_exit: bool, metres: float) -> tuple[float, float
 def _point(b: _Builder, p: RoutePoint, transit: float) -> None:
     """A route point's NAV_WAYPOINT with the speed, gimbal and camera items around it."""
     w, leg = p.waypoint, p.leg
+    heading = w.heading_deg
     if leg is None:  # a detour point: transit at its own speed, no photos
         b.set_speed(w.speed_m_s)
-    elif p.role == "entry":
-        b.gimbal(leg.gimbal_pitch_deg)
+    else:
+        heading, gimbal_yaw = flown_heading(b, leg, w.heading_deg)
+    if leg is not None and p.role == "entry":
+        b.gimbal(leg.gimbal_pitch_deg, gimbal_yaw)
         b.set_speed(transit)
         if _runs_in_and_out(b, leg):  # corner here, then straight on through the entry at the strip speed
-            run = runin_m(leg)
-            lat, lon = _along_strip(leg, from_exit=False, metres=run)
-            accept = RUNIN_ACCEPTANCE_M if run > RUNIN_CROSS_M else 0.0  # 0: PX4's NAV_ACC_RAD
-            b.nav(NAV_WAYPOINT, lat, lon, w.alt_rel_m, 0.0, accept, 0.0, _heading(w.heading_deg))
+            lat, lon = _along_strip(leg, from_exit=False, metres=runin_m(leg))
+            hold, accept = runin_hold_and_acceptance(leg)
+            b.nav(NAV_WAYPOINT, lat, lon, w.alt_rel_m, hold, accept, 0.0, _heading(heading))
             b.set_speed(leg.speed_m_s)
-    b.nav(NAV_WAYPOINT, w.lat_deg, w.lon_deg, w.alt_rel_m, 0.0, 0.0, 0.0, _heading(w.heading_deg))
+    b.nav(NAV_WAYPOINT, w.lat_deg, w.lon_deg, w.alt_rel_m, 0.0, 0.0, 0.0, _heading(heading))
     if leg is None:
         return
     if p.role == "entry":
@@ -244,7 +281,7 @@ def _point(b: _Builder, p: RoutePoint, transit: float) -> None:
         return
     if _runs_in_and_out(b, leg):  # on along the strip, the trigger still on
         lat, lon = _along_strip(leg, from_exit=True, metres=runout_m(leg))
-        b.nav(NAV_WAYPOINT, lat, lon, w.alt_rel_m, 0.0, 0.0, 0.0, _heading(w.heading_deg))
+        b.nav(NAV_WAYPOINT, lat, lon, w.alt_rel_m, 0.0, 0.0, 0.0, _heading(heading))
     _stop_capture(b, leg)
 
 

@@ -66,9 +66,11 @@ def test_distance_triggers_bracket_every_leg(mav_mission):
         assert speed.param2 == pytest.approx(leg.speed_m_s, rel=1e-6)
 
 
-def test_run_in_is_short_only_for_obliques_looking_across_their_track():
-    """Nadir and obliques looking along their line (N/S on N-S lines) get the 15 m run-in; E/W obliques on the
-    same lines look 90° across it and keep 6 m (their heading swings when PX4 passes the entry fast)."""
+def test_obliques_looking_across_their_track_fly_nose_first_with_the_camera_yawed():
+    """On N-S lines, E/W obliques look 90° across the track: PX4 flies them nose along the line (north for E, south
+    for W: the camera yawed 90° right) instead of sideways; nadir and N/S head where they look, gimbal yaw 0. Every
+    strip gets the 15 m run-in: obliques stop there for 1 s (accepted at NAV_ACC_RAD), nadir strips turn onto their line
+    5 m early; ArduPilot keeps the planned headings and pitch-only commands."""
     from ofs_mission.geo.area import load_area
     from ofs_mission.geo.camera import load_camera
     from ofs_mission.settings import PlanSettings
@@ -78,17 +80,43 @@ def test_run_in_is_short_only_for_obliques_looking_across_their_track():
                                                 [8.54, 47.37]]]}
     m = plan_survey(load_area(area), load_camera("generic"),
                     PlanSettings(altitude_m=50, grid_angle_deg=0.0, directions=("nadir", "N", "E", "S", "W")))
-    want = {"nadir": 15.0, "N": 15.0, "S": 15.0, "E": 6.0, "W": 6.0}
-    assert {leg.direction: mi.runin_m(leg) for leg in m.legs} == want
+    assert {leg.direction: mi.looks_across_track(leg) for leg in m.legs} == {
+        "nadir": False, "N": False, "S": False, "E": True, "W": True}
     items = mi.mission_items(m, 0, "px4")
-    for leg in m.legs:  # the waypoint before each entry lies that far back on the strip line
-        k = next(k for k, it in enumerate(items) if it.command == mi.NAV_WAYPOINT
-                 and (it.x, it.y) == (round(leg.waypoints[0].lat_deg * 1e7), round(leg.waypoints[0].lon_deg * 1e7)))
-        runin = next(it for it in reversed(items[:k]) if it.command == mi.NAV_WAYPOINT)
+    gimbal_yaw = 0.0
+    for it in items[:next(k for k, it in enumerate(items) if it.command == mi.NAV_WAYPOINT and it.seq > 0)]:
+        assert it.command != mi.DO_GIMBAL_MANAGER_PITCHYAW or it.param2 == 0.0
+    seen = set()
+    for k, it in enumerate(items):
+        if it.command == mi.DO_GIMBAL_MANAGER_PITCHYAW:
+            gimbal_yaw = it.param2
+        if it.command != mi.NAV_WAYPOINT:
+            continue
+        leg = next((leg for leg in m.legs if (it.x, it.y) == (round(leg.waypoints[0].lat_deg * 1e7),
+                                                              round(leg.waypoints[0].lon_deg * 1e7))), None)
+        if leg is None:
+            continue
+        want_nose, want_yaw = {"E": (0.0, 90.0), "W": (180.0, 90.0)}.get(leg.direction,
+                                                                          (leg.waypoints[0].heading_deg % 360, 0.0))
+        runin = next(r for r in reversed(items[:k]) if r.command == mi.NAV_WAYPOINT)
+        for wp in (runin, it):  # run-in and entry: nose along the line, camera yawed to the look azimuth
+            assert abs((wp.param4 - want_nose + 180.0) % 360.0 - 180.0) < 0.01, (leg.direction, wp.param4)
+        assert gimbal_yaw == pytest.approx(want_yaw, abs=0.01)
+        if leg.direction != "nadir":  # nose + gimbal yaw = where the oblique looks
+            assert abs((want_nose + gimbal_yaw - leg.look_azimuth_deg + 180.0) % 360.0 - 180.0) < 0.01
         xy = [np.array(m.frame.to_local(p[1], p[0])) for p in ((runin.x / 1e7, runin.y / 1e7),
                                                                 (leg.waypoints[0].lat_deg, leg.waypoints[0].lon_deg))]
-        assert np.linalg.norm(xy[0] - xy[1]) == pytest.approx(want[leg.direction], abs=0.03)
-        assert runin.param2 == (5.0 if want[leg.direction] == 15.0 else 0.0)  # turn onto the line 5 m early (long)
+        assert np.linalg.norm(xy[0] - xy[1]) == pytest.approx(15.0, abs=0.03)
+        want_hold = (0.0, 5.0) if leg.direction == "nadir" else (1.0, 0.0)  # (hold s, acceptance m; 0: NAV_ACC_RAD)
+        assert (runin.param1, runin.param2) == want_hold
+        seen.add(leg.direction)
+    assert seen == {"nadir", "N", "E", "S", "W"}
+    yaws = [it.param2 for it in items if it.command == mi.DO_GIMBAL_MANAGER_PITCHYAW]
+    assert yaws == pytest.approx([0.0, 0.0, 90.0, 0.0, 90.0], abs=0.01)  # one command per change, E/W strips alike
+    apm = mi.mission_items(m, 0, "ardupilot")
+    assert [it.param2 for it in apm if it.command == mi.DO_MOUNT_CONTROL] == [0.0, 0.0]  # pitch only
+    heads = {round(it.param4) % 360 for it in apm if it.command == mi.NAV_WAYPOINT and it.seq > 1}
+    assert {90, 270} <= heads  # ArduPilot still heads where the camera looks
 
 
 def test_interval_legs_use_the_distance_trigger_on_px4(dji_mission):

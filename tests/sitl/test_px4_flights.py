@@ -28,15 +28,19 @@ needs_px4 = pytest.mark.skipif(not PX4_DIR, reason="PX4 SITL not available: no .
                                "PX4_SITL_DIR (a bundle, a PX4-Autopilot tree or its build/px4_sitl_default)")
 SPEED_FACTOR = 6.0  # 250 + 400 simulated seconds in ≈ 2.5 min; 10× lost sensor data on 2 busy cores
 FLIGHT_TIME_TOLERANCE = 0.05  # flown vs planned (the plan times a MAVLink airframe as PX4 SITL flies)
-# realised overlap from the triggered positions ≥ the request − 2 points, as the issue asks. With a 6 m run-in the worst
-# pair came out 1.3 … 2.3 points short: after the turn out of the hop between strips SIH ran 1.2-1.7 m off the new
-# line for its first photos (side overlap at strip starts). A 15 m run-in where the camera looks along the track
-# (adapters/mavlink/items.py) kept every nadir sortie within 1.4 points (11 of 11 flights). The 5-direction sortie keeps
-# − 3: its first E strip, entered 6 m after a 100 m transit, swings its heading 1-2° at the entry (SIH flies an E/W
-# oblique sideways, rolled 40°, where a lateral correction turns the heading), and that strip's first front pair came
-# out 1.94 and 2.05 points short in 2 of 10 flights (every other pair of the 10 within 1.6)
+# realised overlap from the triggered positions ≥ the request − 2 points, as the issue asks, in every direction. With a
+# 6 m run-in the worst pair came out 1.3 … 2.3 points short: after the turn out of the hop between strips SIH ran
+# 1.2-1.7 m off the new line for its first photos (side overlap at strip starts); a 15 m run-in (adapters/mavlink/
+# items.py) keeps the nadir sortie within 0.99 points (4 of 4 flights). E/W obliques on N-S lines once flew sideways,
+# headed where they look, rolled 40-55°: every lateral correction turned the heading 1-2°, which decides their front
+# overlap (first E pair 1.94 and 2.05 points short in 2 of 10 flights, 2.0-3.2 with a stop at the 6 m run-in). PX4 now
+# flies them nose along the line with the gimbal yawed 90° (camera heading = the nose's + the gimbal's reported yaw;
+# within 0.6° of the plan at every photo), and every oblique stops 1 s at its 15 m run-in. 12 flights of the
+# 5-direction sortie: E/W front worst 0.68-1.42 points short, N/S ≥ +6.2 front and ≥ −0.27 side; the tightest is the
+# nadir side, 0.98-1.94 short (each strip's first photos ~1 m past its line in the direction of the hop into it; the
+# nadir strips are exported as before). A 13th failed: at a load average of 4.5 PX4's distance trigger fired 1.8 m late
+# on a nadir strip (front 3.4 points short; every other spacing of 23 flights ≤ 0.4 m long)
 OVERLAP_TOLERANCE = 0.02
-OVERLAP_TOLERANCE_OBLIQUE = 0.03
 PITCH_TOLERANCE_DEG = 2.0
 
 
@@ -60,8 +64,7 @@ def fly_in_px4(mission: Mission, tmp_path: Path):  # type: ignore[no-untyped-def
     return result, result.flights[0]
 
 
-def check_flight(mission: Mission, result, flight: SortieFlight,  # type: ignore[no-untyped-def]
-                 overlap_tolerance: float = OVERLAP_TOLERANCE) -> None:
+def check_flight(mission: Mission, result, flight: SortieFlight) -> None:  # type: ignore[no-untyped-def]
     """What the issue promises of a PX4 flight: every planned photo, the planned pitch, the overlaps, the time."""
     s = result.report.sorties[0]
     misses = [(sh.leg_index, round(sh.time_s, 1), sh.reason) for sh in flight.missed]
@@ -73,9 +76,9 @@ def check_flight(mission: Mission, result, flight: SortieFlight,  # type: ignore
     for sh in flight.taken:
         assert sh.gimbal_pitch_deg == pytest.approx(mission.legs[sh.leg_index].gimbal_pitch_deg, abs=PITCH_TOLERANCE_DEG)
     for d in result.report.directions:
-        assert d.front_overlap_min >= d.front_overlap_requested - overlap_tolerance, d
+        assert d.front_overlap_min >= d.front_overlap_requested - OVERLAP_TOLERANCE, d
         if d.side_overlap_min is not None:
-            assert d.side_overlap_min >= d.side_overlap_requested - overlap_tolerance, d
+            assert d.side_overlap_min >= d.side_overlap_requested - OVERLAP_TOLERANCE, d
     assert s.flight_time_flown_s == pytest.approx(s.flight_time_planned_s, rel=FLIGHT_TIME_TOLERANCE)
 
 
@@ -98,6 +101,9 @@ def test_px4_flies_a_five_direction_sortie(tmp_path: Path) -> None:
     mission = plan_survey(load_area(tiny), load_camera("generic"), settings)
     assert len(mission.sorties) == 1 and {leg.direction for leg in mission.legs} == set(settings.directions)
     result, flight = fly_in_px4(mission, tmp_path)
-    check_flight(mission, result, flight, OVERLAP_TOLERANCE_OBLIQUE)
+    check_flight(mission, result, flight)
     pitches = {round(sh.gimbal_pitch_deg) for sh in flight.taken}
     assert {-90, -45} <= pitches  # the obliques were flown with their real pitch, not all at nadir
+    for sh in flight.taken:  # each photo looks where its strip looks: E/W flown nose first, the gimbal yawed 90°
+        planned = mission.legs[sh.leg_index].waypoints[0].heading_deg
+        assert abs((sh.heading_deg - planned + 180.0) % 360.0 - 180.0) < 2.0, (sh.leg_index, sh.heading_deg)

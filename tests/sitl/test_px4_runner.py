@@ -170,8 +170,10 @@ def test_process_gets_env_and_rootfs_and_is_always_stopped(tmp_path: Path, missi
     assert px4.proc is not None and px4.proc.poll() is not None
 
 
-def synthetic_telemetry(mission: Mission, flight: SortieFlight) -> list:
-    """What PX4 would send for ``flight``: encoded to MAVLink 2 bytes and parsed back by pymavlink."""
+def synthetic_telemetry(mission: Mission, flight: SortieFlight, gimbal_yaw_deg: float = 0.0, gimbal_flags: int = 0) -> list:
+    """What PX4 would send for ``flight``: encoded to MAVLink 2 bytes and parsed back by pymavlink. With a gimbal
+    yaw, obliques fly their nose that far left of where the camera looks (the gimbal reports its yaw in the vehicle
+    frame), or, with earth-frame ``gimbal_flags``, 30° off it (the gimbal reports the camera's own heading)."""
     mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
     home = flight.rows[0]
     frames: list[tuple[float, object]] = [  # PX4 streams positions on the ground before arming
@@ -187,13 +189,18 @@ def synthetic_telemetry(mission: Mission, flight: SortieFlight) -> list:
     for r in flight.rows:
         ms = int((BOOT_S + r.time_s) * 1000)  # floored: a fix is never stamped after the trigger it belongs to
         half = math.radians(r.gimbal_pitch_deg) / 2
+        earth, oblique = bool(gimbal_flags), r.gimbal_pitch_deg > -80.0  # a nadir camera's yaw is its roll (Z-Y-X)
+        yaw = (r.heading_deg if earth else gimbal_yaw_deg) if oblique else 0.0
+        yaw_half = math.radians(yaw) / 2
+        nose = r.heading_deg - ((30.0 if earth else gimbal_yaw_deg) if oblique else 0.0)
+        q = [math.cos(half) * math.cos(yaw_half), -math.sin(half) * math.sin(yaw_half),
+             math.sin(half) * math.cos(yaw_half), math.cos(half) * math.sin(yaw_half)]
         frames += [
             (r.time_s, mavlink2.MAVLink_global_position_int_message(
                 ms, int(round(r.lat_deg * 1e7)), int(round(r.lon_deg * 1e7)), int(r.alt_m * 1000) + 400_000,
                 int(round(r.alt_m * 1000)), 0, 0, 0, int(round(r.heading_deg * 100)) % 36000)),
-            (r.time_s, mavlink2.MAVLink_attitude_message(ms, 0.0, 0.0, math.radians(r.heading_deg), 0, 0, 0)),
-            (r.time_s, mavlink2.MAVLink_gimbal_device_attitude_status_message(
-                0, 0, ms, 0, [math.cos(half), 0.0, math.sin(half), 0.0], 0, 0, 0, 0)),
+            (r.time_s, mavlink2.MAVLink_attitude_message(ms, 0.0, 0.0, math.radians(nose), 0, 0, 0)),
+            (r.time_s, mavlink2.MAVLink_gimbal_device_attitude_status_message(0, 0, ms, gimbal_flags, q, 0, 0, 0, 0)),
         ]
     frames += [(s.time_s, mavlink2.MAVLink_camera_trigger_message(int(round((BOOT_S + s.time_s) * 1e6)), k))
                for k, s in enumerate(flight.shots)]
@@ -228,6 +235,24 @@ def test_telemetry_to_flight_matches_the_flown_track(mission: Mission, speed_fac
     for da, db in zip(a.directions, b.directions, strict=True):
         assert db.front_overlap_min == pytest.approx(da.front_overlap_min, abs=0.005)
         assert db.side_overlap_min == pytest.approx(da.side_overlap_min, abs=0.005)
+
+
+@pytest.mark.parametrize("gimbal_yaw_deg, gimbal_flags", [(90.0, 12), (-90.0, 12 | 32), (0.0, 12 | 16), (0.0, 64)])
+def test_camera_heading_is_the_nose_plus_the_gimbal_yaw(mission: Mission, gimbal_yaw_deg: float,
+                                                        gimbal_flags: int) -> None:
+    """A strip flown nose first with the camera yawed across it (PX4 export of E/W obliques on N-S lines): the
+    photos look where the plan looks, the nose's heading plus the gimbal's vehicle-frame yaw; a gimbal reporting an
+    earth-frame yaw (YAW_LOCK without YAW_IN_VEHICLE_FRAME, or YAW_IN_EARTH_FRAME) gives the heading itself."""
+    truth = fly_kinematic(mission, 0)
+    vehicle_frame = not (gimbal_flags & 64 or (gimbal_flags & 16 and not gimbal_flags & 32))
+    messages = synthetic_telemetry(mission, truth, gimbal_yaw_deg, 0 if vehicle_frame else gimbal_flags)
+    flight = telemetry_to_flight(telemetry_from(messages), mission, 0)
+    assert [s.leg_index for s in flight.shots] == [s.leg_index for s in truth.shots]
+    for got, want in zip(flight.shots, truth.shots, strict=True):
+        assert abs((got.heading_deg - want.heading_deg + 180.0) % 360.0 - 180.0) < 0.05
+        assert got.gimbal_pitch_deg == pytest.approx(want.gimbal_pitch_deg, abs=0.05)
+    rows = [r for r in flight.rows if r.event == "photo"]
+    assert [round(r.heading_deg, 1) % 360 for r in rows] == [round(s.heading_deg, 1) % 360 for s in truth.taken]
 
 
 def test_triggers_lost_on_the_link_are_put_back_from_their_sequence_numbers(mission: Mission) -> None:
