@@ -16,10 +16,8 @@ import numpy as np
 
 from ofs_mission.fileio import atomic_write_bytes
 from ofs_mission.quality import regions_io
-from ofs_mission.quality.batching import REGION_COLUMNS
 from ofs_mission.quality.errors import QualityError
-from ofs_mission.quality.features_geometry import GEOMETRY_COLUMNS
-from ofs_mission.quality.features_image import IMAGE_COLUMNS
+from ofs_mission.quality.model_io import current_columns
 from ofs_mission.quality.regions import RegionSet
 from ofs_mission.quality.samples import SceneSamples
 
@@ -76,7 +74,7 @@ def save_scene(path: str | Path, name: str, samples: SceneSamples, *, sparse: St
     """Write one scene's samples (needs Base labels), optional Sparse samples and baseline cues, atomically."""
     if samples.labels is None:
         raise QualityError(f"scene {name}: no Base labels (error maps) to store")
-    meta = {"schema": SCHEMA, "name": name, "columns": _columns(samples.image.shape[1]),
+    meta = {"schema": SCHEMA, "name": name, "columns": current_columns(samples.image.shape[1]),
             "regions": regions_io.to_dict(samples.regions), "info": info or {}}
     extra = {SPARSE_PREFIX + f.name: getattr(sparse, f.name) for f in fields(StoredSparse)} if sparse else {}
     extra.update({CUE_PREFIX + k: np.asarray(v) for k, v in (cues or {}).items()})
@@ -98,7 +96,7 @@ def load_scene(path: str | Path) -> StoredScene:
         raise QualityError(f"{path}: not a quality samples file ({exc})") from None
     if meta.get("schema") != SCHEMA:
         raise QualityError(f"{path}: not an {SCHEMA} file")
-    if meta.get("columns") != _columns(arrays["image"].shape[-1]):
+    if meta.get("columns") != current_columns(arrays["image"].shape[-1]):
         raise QualityError(f"{path}: built with other feature columns; rebuild it with this version")
     sparse_keys = [k for k in arrays if k.startswith(SPARSE_PREFIX)]
     sparse = StoredSparse(**{k[len(SPARSE_PREFIX):]: arrays.pop(k) for k in sparse_keys}) if sparse_keys else None
@@ -106,9 +104,3 @@ def load_scene(path: str | Path) -> StoredScene:
     cues = {k[len(CUE_PREFIX):]: arrays.pop(k) for k in cue_keys} or None
     return StoredScene(name=meta["name"], regions=regions_io.from_dict(meta["regions"]), sparse=sparse, cues=cues,
                        info=meta.get("info") or {}, **arrays)
-
-
-def _columns(image_width: int) -> dict[str, list[str]]:
-    """Column names; image columns past ``IMAGE_COLUMNS`` are encoder embeddings."""
-    extra = [f"encoder_{k}" for k in range(image_width - len(IMAGE_COLUMNS))]
-    return {"region": list(REGION_COLUMNS), "geometry": list(GEOMETRY_COLUMNS), "image": [*IMAGE_COLUMNS, *extra]}

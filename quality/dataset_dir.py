@@ -56,10 +56,10 @@ def load_dataset(ds_dir: Path) -> list[StoredScene]:
 
 def build_dataset(run_dirs: Sequence[Path], out_dir: Path, *, sparse: bool = True, seed: int = 0,
                   append: bool = False, progress: Callable[[str, int, int], None] | None = None) -> dict[str, Any]:
-    """Samples of every run into ``out_dir``; returns the index document."""
+    """Samples of every run into ``out_dir``; returns the index document. Call ``check_runs`` first (the CLI
+    does, before its progress bar opens), so a bad run directory fails before any work."""
     tick = progress or (lambda stage, done, total: None)
     runs = [Path(r) for r in run_dirs]
-    check_runs(runs)
     out_dir = Path(out_dir)
     previous = read_index(out_dir)["scenes"] if append and (out_dir / INDEX).is_file() else []
     names = _scene_names(runs)

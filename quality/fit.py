@@ -85,23 +85,18 @@ def fit_model(scenes: Sequence[StoredScene], out_path: Path, config: FitConfig |
     """Train on ``scenes`` and write the model to ``out_path``; returns the model card (with the history)."""
     import torch
 
-    from ofs_mission.quality.loss import quality_loss
-    from ofs_mission.quality.model import PredictorConfig, QualityPredictor, parameter_count
-    from ofs_mission.quality.training import Standardiser, _tensors, save_checkpoint
+    from ofs_mission.quality.model import PredictorConfig, parameter_count
+    from ofs_mission.quality.training import save_checkpoint, start_training, train_step
 
     config = config or FitConfig()
     data, norm, counts = training_arrays(scenes, config.sparse_weight, config.max_views)
     threads_before = torch.get_num_threads()
     torch.set_num_threads(config.threads)
     try:
-        torch.manual_seed(config.seed)
-        scaler = Standardiser.fit(data)
         model_config = PredictorConfig(region_dim=data.descriptors.shape[1], geometry_dim=data.geometry.shape[2],
                                        image_dim=data.image.shape[2], **(model_kwargs or {}))
-        model = QualityPredictor(model_config)
-        opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-        gen = torch.Generator().manual_seed(config.seed)
-        tensors = _tensors(data, scaler)
+        model, scaler, opt, gen, tensors = start_training(data, model_config, config.lr, config.weight_decay,
+                                                          config.seed)
         n = len(data.target)
         per_epoch = math.ceil(n / config.batch_size)
         key = f"{n}:{float(data.target.sum()):.6f}:{float(data.descriptors.sum()):.3f}"  # same data → resumable
@@ -114,12 +109,7 @@ def fit_model(scenes: Sequence[StoredScene], out_path: Path, config: FitConfig |
                 idx = order[b * config.batch_size:(b + 1) * config.batch_size]
                 if len(idx) < 2:
                     continue
-                region, geo, img, valid, target, view_target, weight = (t[idx] if t is not None else None
-                                                                        for t in tensors)
-                opt.zero_grad()
-                terms = quality_loss(model(region, geo, img, valid), target, view_target, valid, weight=weight)
-                terms["total"].backward()
-                opt.step()
+                terms = train_step(model, opt, tensors, idx)
                 for k, v in terms.items():
                     total[k] = total.get(k, 0.0) + float(v.detach()) / per_epoch
             history.append({"epoch": epoch + 1, **{k: round(v, 6) for k, v in total.items()}})

@@ -56,7 +56,7 @@ def load_model(path: Path) -> LoadedModel:
     columns = payload.get("columns")
     if columns is None:
         raise QualityError(f"{path}: the model file lists no feature columns; retrain it with `ofs quality train`")
-    if columns != current_columns(len(columns.get("image", []))) or len(columns["image"]) != len(IMAGE_COLUMNS):
+    if columns != current_columns():  # a model trained with encoder columns is refused too: prediction has none
         raise QualityError(f"{path}: trained on other feature columns than this version computes; retrain it")
     model, scaler, norm, card = from_payload(payload)
     return LoadedModel(path=Path(path), model=model, scaler=scaler, normaliser=norm, card=card, columns=columns,

@@ -45,6 +45,7 @@ class PredictResult:
     errors: np.ndarray  # (N,) in [0, 1], in region order
     model: dict[str, Any] = field(default_factory=dict)
     precision: str = "fp32"  # the model arithmetic used: "bf16" or "fp32"
+    targets: dict[str, Any] = field(default_factory=dict, repr=False)  # the targets.json document, as written
 
 
 def bundled_model_path() -> Path:
@@ -80,19 +81,20 @@ def predict_quality(geometry_dir: Path, captures_dir: Path, out_dir: Path, *, mo
     tick("model", 1, 1)
     t = time.perf_counter()
     tick("write", 0, 1)
-    paths = write_outputs(Path(out_dir), built.regions, errors, built.samples.association.view_counts(),
-                          geo.origin, n_targets, model, precision=used)
+    paths, targets = write_outputs(Path(out_dir), built.regions, errors, built.samples.association.view_counts(),
+                                   geo.origin, n_targets, model, precision=used)
     timings["write"] = time.perf_counter() - t
     tick("write", 1, 1)
     timings["total"] = time.perf_counter() - t0
     return PredictResult(regions=len(built.regions), observed=int((built.samples.packed.valid.any(1)).sum()),
-                         paths=paths, timings=timings, errors=errors, model=model.card, precision=used)
+                         paths=paths, timings=timings, errors=errors, model=model.card, precision=used,
+                         targets=targets)
 
 
 def write_outputs(out_dir: Path, regions: RegionSet, errors: np.ndarray, view_counts: np.ndarray,
                   origin: dict[str, float], n_targets: int, model: LoadedModel, precision: str = "fp32"
-                  ) -> dict[str, Path]:
-    """The four files, staged and published together (``targets.json`` last)."""
+                  ) -> tuple[dict[str, Path], dict[str, Any]]:
+    """The four files, staged and published together (``targets.json`` last); (paths, the targets document)."""
     order = np.argsort(-errors, kind="stable")
     rank = np.empty(len(errors), int)
     rank[order] = np.arange(len(errors))
@@ -107,4 +109,4 @@ def write_outputs(out_dir: Path, regions: RegionSet, errors: np.ndarray, view_co
         doc = outputs.targets_document(regions, errors, origin)
         doc["quality"] = info
         atomic_write_bytes(stage / OUTPUT_NAMES["targets"], outputs.json_bytes(doc))
-    return {k: out_dir / v for k, v in OUTPUT_NAMES.items()}
+    return {k: out_dir / v for k, v in OUTPUT_NAMES.items()}, doc

@@ -45,12 +45,6 @@ class ConfidenceStats:
     median: float
     std: float
 
-    @classmethod
-    def of(cls, values: np.ndarray) -> ConfidenceStats:
-        """Statistics of a non-empty array."""
-        v = np.asarray(values, float)
-        return cls(mean=float(v.mean()), min=float(v.min()), median=float(np.median(v)), std=float(v.std()))
-
 
 @dataclass(frozen=True, kw_only=True)
 class Region:

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ofs_mission.fileio import atomic_write_bytes, atomic_write_text, read_json, strict_json_dumps
+from ofs_mission.ply import ply_bytes
 from ofs_mission.quality.errors import QualityError
 from ofs_mission.quality.regions import ConfidenceStats, Region, RegionSet
 
@@ -24,7 +25,6 @@ _REGION_KEYS = {f.name for f in fields(Region)} - {"extra"}
 PLY_DTYPE = np.dtype([("x", "<f8"), ("y", "<f8"), ("z", "<f8"), ("nx", "<f4"), ("ny", "<f4"), ("nz", "<f4"),
                       ("red", "u1"), ("green", "u1"), ("blue", "u1"), ("radius", "<f4"), ("point_count", "<i4"),
                       ("confidence", "<f4")])
-_PLY_TYPES = {"<f8": "double", "<f4": "float", "u1": "uchar", "<i4": "int"}
 
 
 def region_to_dict(region: Region) -> dict[str, Any]:
@@ -101,7 +101,4 @@ def write_centres_ply(path: str | Path, regions: RegionSet, colours: np.ndarray 
     data["radius"] = regions.radii()
     data["point_count"] = [r.point_count for r in regions.regions]
     data["confidence"] = [r.confidence.mean for r in regions.regions]
-    header = ["ply", "format binary_little_endian 1.0", f"comment {SCHEMA} centres, local ENU metres",
-              f"element vertex {n}"]
-    header += [f"property {_PLY_TYPES[PLY_DTYPE[name].str.replace('|', '')]} {name}" for name in PLY_DTYPE.names or ()]
-    atomic_write_bytes(Path(path), ("\n".join([*header, "end_header"]) + "\n").encode("ascii") + data.tobytes())
+    atomic_write_bytes(Path(path), ply_bytes(data, f"{SCHEMA} centres, local ENU metres"))

@@ -37,18 +37,29 @@ class SceneSamples:
 def scene_samples(regions: RegionSet, views: Sequence[View], depth: DepthSource,
                   load_image: Callable[[int], np.ndarray], *, cues: RegionCues | None = None,
                   error_map: Callable[[int], np.ndarray] | None = None, max_views: int = 32,
-                  options: AssociationOptions | None = None, encoder: PatchEncoder | None = None) -> SceneSamples:
+                  options: AssociationOptions | None = None, encoder: PatchEncoder | None = None,
+                  stage_done: Callable[[str], None] | None = None) -> SceneSamples:
     """Associate, extract both branches' features, pack them, and aggregate Base labels if error maps exist.
 
-    With an ``encoder`` its embeddings follow the ``IMAGE_COLUMNS`` in each image row.
+    With an ``encoder`` its embeddings follow the ``IMAGE_COLUMNS`` in each image row. ``stage_done(name)``
+    is called after each step ("association", "image features", "geometry features", "packing", "labels").
     """
+    done = stage_done or (lambda stage: None)
     assoc = associate(regions, views, depth, options)
+    done("association")
     image = image_features(assoc, load_image)
     colour = image[:, [IMAGE_COLUMNS.index(c) for c in ("mean_r", "mean_g", "mean_b")]]
     if encoder is not None:
         image = np.hstack([image, encoder_features(assoc, load_image, encoder)])
+    done("image features")
     geometry = geometry_features(regions, views, assoc, cues, patch_colour=colour)
+    done("geometry features")
+    descriptors = region_descriptors(regions, assoc, geometry)
+    packed = pack_views(assoc, geometry, image, max_views)
+    done("packing")
+    labels = None
+    if error_map is not None:
+        labels = base_labels(assoc, error_map)
+        done("labels")
     return SceneSamples(regions=regions, association=assoc, geometry=geometry, image=image,
-                        descriptors=region_descriptors(regions, assoc, geometry),
-                        packed=pack_views(assoc, geometry, image, max_views),
-                        labels=base_labels(assoc, error_map) if error_map is not None else None)
+                        descriptors=descriptors, packed=packed, labels=labels)

@@ -12,14 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ofs_mission.quality.association import AssociationOptions, associate
-from ofs_mission.quality.batching import pack_views, region_descriptors
-from ofs_mission.quality.features_geometry import RegionCues, geometry_features
-from ofs_mission.quality.features_image import IMAGE_COLUMNS, image_features
-from ofs_mission.quality.labels import base_labels
+from ofs_mission.quality.association import AssociationOptions
+from ofs_mission.quality.features_geometry import RegionCues
 from ofs_mission.quality.regions import RegionOptions, RegionSet, build_regions
 from ofs_mission.quality.run_inputs import GeometryInputs, image_loader, point_depth
-from ofs_mission.quality.samples import SceneSamples
+from ofs_mission.quality.samples import SceneSamples, scene_samples
 from ofs_mission.quality.views import View
 
 Progress = Callable[[str, int, int], None]  # (stage, done, total)
@@ -84,20 +81,7 @@ def build_scene(cloud: PointCloud, views: Sequence[View], images: str | Path | C
     cues = RegionCues.from_points(regions.members or (), cloud.track_length, cloud.reprojection_error_px,
                                   cloud.triangulation_angle_deg)
     done("regions")
-    assoc = associate(regions, views, point_depth(cloud.points), association_options)
-    done("association")
     load = images if callable(images) else image_loader(images, views)
-    image = image_features(assoc, load)
-    done("image features")
-    colour = image[:, [IMAGE_COLUMNS.index(c) for c in ("mean_r", "mean_g", "mean_b")]]
-    geometry = geometry_features(regions, views, assoc, cues, patch_colour=colour)
-    done("geometry features")
-    descriptors = region_descriptors(regions, assoc, geometry)
-    packed = pack_views(assoc, geometry, image, max_views)
-    done("packing")
-    labels = base_labels(assoc, error_map) if error_map is not None else None
-    if error_map is not None:
-        done("labels")
-    samples = SceneSamples(regions=regions, association=assoc, geometry=geometry, image=image,
-                           descriptors=descriptors, packed=packed, labels=labels)
+    samples = scene_samples(regions, views, point_depth(cloud.points), load, cues=cues, error_map=error_map,
+                            max_views=max_views, options=association_options, stage_done=done)
     return BuiltScene(samples=samples, cues=cues, views=views, timings=timings, cpu_timings=cpu)

@@ -73,40 +73,44 @@ class TrainConfig:
 def train_predictor(data: TrainingSet, model_config: PredictorConfig, config: TrainConfig | None = None,
                     progress: Callable[[int, dict[str, float]], None] | None = None,
                     ) -> tuple[QualityPredictor, Standardiser, list[dict[str, float]]]:
-    """Train from a fixed seed (same inputs → same weights on CPU); returns model, input scaler, loss history."""
+    """Train from a fixed seed (same inputs → same weights on CPU); returns model, input scaler, loss history.
+
+    Each step draws its own random batch (``fit.fit_model`` runs epochs over the same start and step)."""
     config = config or TrainConfig()
     if len(data.target) == 0 or not data.valid.any(1).all():
         raise QualityError("training needs regions that each have at least one valid view")
-    torch.manual_seed(config.seed)
-    scaler = Standardiser.fit(data)
-    model = QualityPredictor(model_config)
-    opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    tensors = _tensors(data, scaler)
-    gen = torch.Generator().manual_seed(config.seed)
+    model, scaler, opt, gen, tensors = start_training(data, model_config, config.lr, config.weight_decay, config.seed)
     history = []
     for step in range(config.steps):
         idx = torch.randperm(len(data.target), generator=gen)[:config.batch_size]
-        region, geo, img, valid, target, view_target, weight = (t[idx] if t is not None else None for t in tensors)
-        opt.zero_grad()
-        terms = quality_loss(model(region, geo, img, valid), target, view_target, valid, config.loss, weight)
-        terms["total"].backward()
-        opt.step()
+        terms = train_step(model, opt, tensors, idx, config.loss)
         history.append({k: float(v.detach()) for k, v in terms.items()})
         if progress is not None:
             progress(step, history[-1])
     return model.eval(), scaler, history
 
 
-def predict(model: QualityPredictor, scaler: Standardiser, descriptors: np.ndarray, geometry: np.ndarray,
-            image: np.ndarray, valid: np.ndarray, batch_size: int = 4096) -> np.ndarray:
-    """ê_r for every region (in batches, no gradients)."""
-    out = []
-    with torch.no_grad():
-        for lo in range(0, len(descriptors), batch_size):
-            s = slice(lo, lo + batch_size)
-            out.append(model(scaler.apply("descriptors", descriptors[s]), scaler.apply("geometry", geometry[s]),
-                             scaler.apply("image", image[s]), torch.from_numpy(valid[s])).region.numpy())
-    return np.concatenate(out) if out else np.zeros(0, np.float32)
+def start_training(data: TrainingSet, model_config: PredictorConfig, lr: float, weight_decay: float, seed: int
+                   ) -> tuple[QualityPredictor, Standardiser, torch.optim.Optimizer, torch.Generator,
+                              list[torch.Tensor | None]]:
+    """A seeded start: fresh model, input scaler, AdamW, the batch-order generator and the standardised tensors."""
+    torch.manual_seed(seed)
+    scaler = Standardiser.fit(data)
+    model = QualityPredictor(model_config)
+    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=weight_decay)
+    gen = torch.Generator().manual_seed(seed)
+    return model, scaler, opt, gen, _tensors(data, scaler)
+
+
+def train_step(model: QualityPredictor, opt: torch.optim.Optimizer, tensors: list[torch.Tensor | None],
+               idx: torch.Tensor, loss: LossConfig | None = None) -> dict[str, torch.Tensor]:
+    """One optimiser step on the samples ``idx``; returns the loss terms."""
+    region, geo, img, valid, target, view_target, weight = (t[idx] if t is not None else None for t in tensors)
+    opt.zero_grad()
+    terms = quality_loss(model(region, geo, img, valid), target, view_target, valid, loss, weight)
+    terms["total"].backward()
+    opt.step()
+    return terms
 
 
 def _tensors(data: TrainingSet, scaler: Standardiser) -> list[torch.Tensor | None]:

@@ -10,11 +10,11 @@ from scipy.spatial import cKDTree
 
 from ofs_mission.geo.frame import LocalFrame
 from ofs_mission.mission import Mission
+from ofs_mission.ply import ply_bytes
 from ofs_mission.reacq.targets import TargetSet
 
 PLY_DTYPE = np.dtype([("x", "<f8"), ("y", "<f8"), ("z", "<f8"), ("red", "u1"), ("green", "u1"), ("blue", "u1"),
                       ("predicted_error", "<f4")])
-_PLY_TYPES = {"<f8": "double", "u1": "uchar", "<f4": "float"}
 EXPORT_FORMATS = ("dji-json", "kmz", "plan")  # the phone's JSON, DJI Fly's KMZ per sortie, QGroundControl
 
 
@@ -36,10 +36,7 @@ def error_ply_bytes(points: np.ndarray, error: np.ndarray) -> bytes:
     for k, name in enumerate(("red", "green", "blue")):
         data[name] = rgb[:, k]
     data["predicted_error"] = error
-    header = ["ply", "format binary_little_endian 1.0", "comment ofs assess: local ENU metres of the targets' origin",
-              f"element vertex {len(data)}"]
-    header += [f"property {_PLY_TYPES[PLY_DTYPE[n].str.replace('|', '')]} {n}" for n in PLY_DTYPE.names or ()]
-    return ("\n".join([*header, "end_header"]) + "\n").encode("ascii") + data.tobytes()
+    return ply_bytes(data, "ofs assess: local ENU metres of the targets' origin")
 
 
 def markers_geojson(targets: TargetSet, frame: LocalFrame | None = None) -> dict[str, Any]:

@@ -48,7 +48,7 @@ class StageClock:
 
 def run_assessment(captures_dir: str | Path, mission: str | Path | Mission, out_dir: str | Path,
                    options: AssessOptions | None = None, progress: Progress | None = None, force: bool = False,
-                   predict: Predict | None = None) -> AssessResult:
+                   ) -> AssessResult:
     """Assess what has arrived in ``captures_dir`` against the survey ``mission``; write the results to ``out_dir``."""
     options = options or AssessOptions()
     tick = progress or (lambda stage, done, total: None)
@@ -59,7 +59,7 @@ def run_assessment(captures_dir: str | Path, mission: str | Path | Mission, out_
         survey = mission if isinstance(mission, Mission) else load_mission(Path(mission))
         camera = _camera(options, survey)
         manifest, listed = arrived_manifest(captures_dir)
-        predict = predict or _predict_quality(options.model_path)
+        predict = _predict_quality(options.model_path)
     with staged_directory(out_dir, last=("assess.json",)) as stage:
         work = stage / ".work"
         arrived = link_arrived(captures_dir, manifest, work)
@@ -77,9 +77,9 @@ def run_assessment(captures_dir: str | Path, mission: str | Path | Mission, out_
             tick("quality prediction", 1, 1)
         with clock.stage("targets"):
             tick("targets", 0, 1)
-            from ofs_mission.reacq.targets import load_targets, save_targets
+            from ofs_mission.reacq.targets import TargetSet, save_targets
 
-            predicted = load_targets(stage / "quality" / "targets.json")
+            predicted = TargetSet.from_dict(predicted_run.targets, validate=False)  # what it wrote to targets.json
             cloud = read_sparse_cloud(stage / "geometry" / "sparse" / "0")
             surface = surface_from_cloud(cloud, options.normal_neighbours)
             targets = choose_targets(predicted, surface, options.limits.n_targets)

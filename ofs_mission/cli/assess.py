@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from ofs_mission.cli.options import json_option, output_dir_option, reacq_limit_options
+from ofs_mission.cli.options import force_option, json_option, output_dir_option, reacq_limit_options
 
 if TYPE_CHECKING:
     from ofs_mission.reacq.config import ReacqLimits
@@ -25,7 +25,7 @@ if TYPE_CHECKING:
 @click.option("--max-features", type=int, default=2048, show_default=True, help="SIFT features per image.")
 @click.option("--chunk-images", type=int, default=250, show_default=True, help="Most images per geometry chunk.")
 @click.option("--no-occlusion", is_flag=True, help="Plan without ray casting against the surface.")
-@click.option("--force", is_flag=True, help="Replace an earlier assessment in OUT.")
+@force_option
 @output_dir_option
 @json_option
 def command(captures_dir: str, mission_file: str, camera: str | None, model_path: str | None,

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from ofs_mission.cli.options import json_option, output_dir_option
+from ofs_mission.cli.options import force_option, json_option, output_dir_option
 
 
 @click.command("dataset")
@@ -15,7 +15,7 @@ from ofs_mission.cli.options import json_option, output_dir_option
 @click.option("--no-sparse", is_flag=True, help="Base samples only (no withheld-view retriangulation).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the withheld views (run k: seed + k).")
 @click.option("--append", is_flag=True, help="Add or replace these runs' scenes in an existing dataset.")
-@click.option("--force", is_flag=True, help="Replace an existing dataset index in DS.")
+@force_option
 @output_dir_option
 @json_option
 def command(run_dirs: tuple[str, ...], no_sparse: bool, seed: int, append: bool, force: bool, output_dir: str,

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from ofs_mission.cli.options import json_option, output_dir_option
+from ofs_mission.cli.options import force_option, json_option, output_dir_option
 
 
 @click.command("predict")
@@ -21,7 +21,7 @@ from ofs_mission.cli.options import json_option, output_dir_option
 @click.option("--precision", type=click.Choice(["auto", "bf16", "fp32"]), default="auto", show_default=True,
               help="Model arithmetic: auto = bfloat16 matrix products where the CPU has native bfloat16 "
                    "(AMX / AVX512-BF16), else float32; fp32 forces float32.")
-@click.option("--force", is_flag=True, help="Replace an earlier prediction in OUT.")
+@force_option
 @output_dir_option
 @json_option
 def command(geometry_dir: str, captures_dir: str, model_path: str | None, n_targets: int, precision: str,

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from ofs_mission.cli.options import json_option, output_dir_option
+from ofs_mission.cli.options import force_option, json_option, output_dir_option
 
 
 @click.command("geometry")
@@ -27,7 +27,7 @@ from ofs_mission.cli.options import json_option, output_dir_option
               help="Most rounds of pose-prior bundle adjustment + retriangulation (stops when cameras settle).")
 @click.option("--gnss-sigma", type=float, default=1.5, show_default=True, help="Horizontal GNSS 1-sigma [m].")
 @click.option("--threads", type=int, default=0, show_default=True, help="Threads (0 = all cores).")
-@click.option("--force", is_flag=True, help="Replace an earlier result in OUT.")
+@force_option
 @output_dir_option
 @json_option
 def command(captures_dir: str, backend: str, checkpoint: str | None, chunk_images: int, ray_address: str | None,

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from ofs_mission.cli.options import json_option, output_dir_option
+from ofs_mission.cli.options import force_option, json_option, output_dir_option
 
 
 @click.command("register")
@@ -19,7 +19,7 @@ from ofs_mission.cli.options import json_option, output_dir_option
 @click.option("--min-inliers", type=int, default=20, show_default=True, help="PnP inliers needed.")
 @click.option("--max-features", type=int, default=2048, show_default=True, help="SIFT features per image.")
 @click.option("--threads", type=int, default=0, show_default=True, help="Threads (0 = all cores).")
-@click.option("--force", is_flag=True, help="Replace an earlier result in OUT.")
+@force_option
 @output_dir_option
 @json_option
 def command(geometry_dir: str, new_captures_dir: str, tag: str | None, gate_m: float, min_inliers: int,

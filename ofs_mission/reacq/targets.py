@@ -86,9 +86,11 @@ class TargetSet:
                 "regions": [r.to_dict() for r in self.regions]}
 
     @classmethod
-    def from_dict(cls, data: Any) -> TargetSet:
-        """Validate against the JSON schema, then build; any problem is one ``TargetsFormatError`` line."""
-        _validate(data)
+    def from_dict(cls, data: Any, *, validate: bool = True) -> TargetSet:
+        """Validate against the JSON schema, then build; any problem is one ``TargetsFormatError`` line.
+        ``validate=False`` skips the schema for a document this process built itself (not one read from disk)."""
+        if validate:
+            _validate(data)
         known = {"id", "chunk", "enu_m", "normal", "radius_m", "error", "confidence"}
         regions = tuple(
             Region(id=r["id"], chunk=r["chunk"], enu_m=vec3(r["enu_m"]),

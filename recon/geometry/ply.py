@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 
 from ofs_mission.fileio import atomic_write_bytes
+from ofs_mission.ply import ply_bytes
 from ofs_mission.recon.geometry.confidence import PointTable
 
 DTYPE = np.dtype([("x", "<f8"), ("y", "<f8"), ("z", "<f8"), ("red", "u1"), ("green", "u1"), ("blue", "u1"),
                   ("track_length", "<i4"), ("reprojection_error", "<f4"), ("triangulation_angle", "<f4"),
                   ("confidence", "<f4")])
-_PLY_TYPES = {"<f8": "double", "u1": "uchar", "<i4": "int", "<f4": "float"}
 
 
 def write_points_ply(path: Path, table: PointTable) -> None:
@@ -30,10 +30,7 @@ def write_points_ply(path: Path, table: PointTable) -> None:
     data["reprojection_error"] = table.reprojection_error_px
     data["triangulation_angle"] = table.triangulation_angle_deg
     data["confidence"] = table.confidence
-    header = ["ply", "format binary_little_endian 1.0", "comment ofs recon geometry: local ENU metres",
-              f"element vertex {len(data)}"]
-    header += [f"property {_PLY_TYPES[DTYPE[name].str.replace('|', '')]} {name}" for name in DTYPE.names or ()]
-    atomic_write_bytes(path, ("\n".join([*header, "end_header"]) + "\n").encode("ascii") + data.tobytes())
+    atomic_write_bytes(path, ply_bytes(data, "ofs recon geometry: local ENU metres"))
 
 
 def read_points_ply(path: Path) -> np.ndarray:

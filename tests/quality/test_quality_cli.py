@@ -16,7 +16,7 @@ from ofs_mission.quality.model_io import load_model, score_arrays
 from ofs_mission.quality.predict import OUTPUT_NAMES, predict_quality
 from ofs_mission.quality.regions_io import load_regions
 from ofs_mission.quality.training import read_checkpoint
-from ofs_mission.reacq.targets import load_targets
+from ofs_mission.reacq.targets import TargetSet, load_targets
 
 TRAIN = ["--epochs", "1", "--width", "32", "--seed", "1", "--batch-size", "256"]
 
@@ -87,6 +87,8 @@ def test_predict_writes_four_files_that_the_planner_reads(tiny_run, small_model,
     assert {"regions", "association", "image features", "model", "write"} <= set(r.timings)
     targets = load_targets(r.paths["targets"])
     assert len(targets.regions) == r.regions
+    assert TargetSet.from_dict(r.targets, validate=False) == targets  # the document handed on is the file's
+    assert TargetSet.from_dict(r.targets, validate=False).to_dict() == targets.to_dict()
     np.testing.assert_allclose(targets.arrays()["error"], r.errors, atol=1e-12)
     regions = load_regions(r.paths["regions_json"])
     np.testing.assert_allclose([x.extra["predicted_error"] for x in regions.regions], r.errors, atol=1e-12)

@@ -1,5 +1,7 @@
 """Seeded training is deterministic, learns a toy signal, and checkpoints round-trip."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -7,14 +9,8 @@ import torch
 from ofs_mission.quality.errors import QualityError
 from ofs_mission.quality.labels import TargetNormaliser
 from ofs_mission.quality.model import PredictorConfig
-from ofs_mission.quality.training import (
-    TrainConfig,
-    TrainingSet,
-    load_checkpoint,
-    predict,
-    save_checkpoint,
-    train_predictor,
-)
+from ofs_mission.quality.model_io import LoadedModel, raw_scores
+from ofs_mission.quality.training import TrainConfig, TrainingSet, load_checkpoint, save_checkpoint, train_predictor
 
 CFG = PredictorConfig(region_dim=4, geometry_dim=3, image_dim=2, d_model=16, ff_dim=32, fusion_dim=16)
 
@@ -25,6 +21,13 @@ def one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+def predict(model, scaler, descriptors, geometry, image, valid):
+    """Raw ê_r through the prediction path (``FlatPredictor``, float32)."""
+    loaded = LoadedModel(path=Path("toy.pt"), model=model, scaler=scaler, normaliser=None, card={}, columns={},
+                         max_views=valid.shape[1])
+    return raw_scores(loaded, descriptors, geometry, image, valid, precision="fp32")
 
 
 def toy(n=32, v=4, seed=0):
@@ -45,7 +48,7 @@ def test_training_is_deterministic_and_learns():
     for a, b in zip(m1.state_dict().values(), m2.state_dict().values(), strict=True):
         assert torch.equal(a, b)
     assert np.mean([h["reg"] for h in h1[-10:]]) < 0.2 * np.mean([h["reg"] for h in h1[:10]])
-    pred = predict(m1, s1, data.descriptors, data.geometry, data.image, data.valid, batch_size=10)
+    pred = predict(m1, s1, data.descriptors, data.geometry, data.image, data.valid)
     assert pred.shape == (32,) and np.abs(pred - data.target).mean() < 0.1
 
 
