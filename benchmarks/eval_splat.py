@@ -6,8 +6,8 @@ centre rendered at the training size (auto-exposure and white-balance jitter as 
 the scene's surface samples and true poses. Each row is one ``ofs recon splat`` process (so its peak RSS is
 its own): colour compact vs sh3, exposure compensation on vs off, per ``--iterations`` value. Runs resume
 from their checkpoints in ``--work``. Targets: held-out corrected PSNR ≥ 24 dB within 45 min on 2 cores;
-exposure compensation ≥ +1 dB over none (raw PSNR on jittered captures); compact ≤ 0.55× the SH3 memory with
-≤ 0.3 dB loss.
+exposure compensation ≥ +1 dB over none on jittered captures (held-out raw and corrected PSNR, both reported);
+compact ≤ 0.55× the SH3 memory with ≤ 0.3 dB loss.
 
     nice -n 10 .venv/bin/python benchmarks/eval_splat.py [--images 142] [--iterations 3000,7000] [--work DIR]
 """

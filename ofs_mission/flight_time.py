@@ -25,8 +25,9 @@ GIMBAL_SETTLE_S = 1.0  # time allowed for a gimbal pitch change between directio
 # Fitted to a nadir sortie (250 s, flown −1.7 % vs planned) and a nadir + 4-oblique sortie (400 s, −0.3 %), legs
 # 38–140 m at 5–13 m/s; repeated flights of one mission varied by ±3 %. Legs alone fly close to a = MPC_ACC_HOR;
 # the rest goes in the corners (PX4 slows down at each run-in and run-out) and the 90–180° yaws between directions.
-# The 15 m run-ins (turned onto 5 m early) kept the fit: the same two sorties flew +0.8 … +1.3 % and −1.2 … +4.4 %
-# (5 flights each; +4.3/+4.4 % where PX4 missed the first E strip's entry, 2.2 m off its line, and came back).
+# The 15 m run-ins kept the fit. With E/W obliques flown nose first (gimbal yawed 90°) and every oblique stopping 1 s
+# on its run-in, the same two sorties flew +0.3 … +1.7 % (4 flights) and −1.2 … +0.5 % (12 flights); without that
+# stop nose-first obliques came in 5.8–8.0 % under the plan (this fraction was fitted to sideways flight).
 PX4_ACCEL_FRACTION = 0.6
 PX4_LAND_ALT1_M, PX4_LAND_ALT2_M, PX4_LAND_SPEED_M_S = 10.0, 5.0, 0.7  # MPC_LAND_ALT1/ALT2/SPEED (defaults)
 PX4_LAND_DETECT_S = 4.0  # touchdown to "Landing detected" in SITL (3.9–5.8 s measured)
