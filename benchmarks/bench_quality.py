@@ -22,6 +22,8 @@ packing 0.6 (+ 5.8 for the padded arrays it no longer builds), model bf16 8.9 (8
 20.6 µs, 2.4×; max |Δ raw| 4.5e-4; ≤ 8 views 7.0; nn.Module 66.5, 3.2× the fp32 flat forward, max |Δ| 7e-7),
 write 2.1 CPU-s; predicting 11.6 CPU-s, idle two-core estimate 7.2 s (≤ 10 s met; fp32 ≈ 13.3 s, not met;
 the run before: 14.6 s); whole pipeline 46.5 CPU-s. Feature extraction 22.3 CPU-s (target ≤ 60 s met).
+Idle machine (load average 1.5, defaults): predicting 6.44 s wall, 9.8 CPU-s (model bf16 3.97 s wall, 7.2 µs CPU
+per slot; fp32 9.06 s); whole pipeline 34.6 s wall.
 
     .venv/bin/python benchmarks/bench_quality.py [--regions 100000] [--views 300] [--quick] [--reference]
         [--precision auto|bf16|fp32]
