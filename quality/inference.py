@@ -60,7 +60,6 @@ class _BranchWeights:
     norm2: tuple[torch.Tensor, torch.Tensor, float]
     linear1: tuple[torch.Tensor, torch.Tensor]
     linear2: tuple[torch.Tensor, torch.Tensor]
-    linear2_t: torch.Tensor  # (ff, d) float32, transposed once for the fused residual addmm
     heads: int
     dtype: torch.dtype  # of the four large weight matrices (biases stay float32)
     branch: _Branch
@@ -89,7 +88,7 @@ class _BranchWeights:
         return cls(embed=(p(b.embed[0].weight), p(b.embed[0].bias)), embed_norm=norm(b.embed[2]), norm1=norm(mx.norm1),
                    in_proj=big(w_in, b_in), out_proj=big(sa.out_proj.weight, sa.out_proj.bias), norm2=norm(mx.norm2),
                    linear1=big(mx.linear1.weight, mx.linear1.bias), linear2=big(mx.linear2.weight, mx.linear2.bias),
-                   linear2_t=p(mx.linear2.weight.T), heads=heads, dtype=dtype, branch=b)
+                   heads=heads, dtype=dtype, branch=b)
 
 
 class FlatPredictor:
@@ -135,7 +134,7 @@ class FlatPredictor:
         h1 = e.add_(self._linear(att, w.out_proj))  # x + self_attn(norm1(x))
         f = self._linear(F.layer_norm(h1, (d,), *w.norm2).to(w.dtype), w.linear1, relu=True)
         if w.dtype == torch.float32:  # + linear2(relu(linear1(norm2(·)))), the residual fused into the addmm
-            h = torch.addmm(h1, f, w.linear2_t).add_(w.linear2[1])
+            h = torch.addmm(h1, f, w.linear2[0].T).add_(w.linear2[1])
         else:
             h = h1.add_(self._linear(f, w.linear2))  # float32 residual stream
         pooled = single_query_attention(w.branch.pool, q, h[:b * v].view(b, v, d), None)

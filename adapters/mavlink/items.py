@@ -209,11 +209,6 @@ def runout_m(leg: Leg) -> float:
     return min(RUNOUT_PHASE_M, 0.5 * _spacing_m(leg)) + PX4_ACCEPTANCE_RADIUS_M
 
 
-def runin_m(leg: Leg) -> float:
-    """Run-in before a PX4 strip's entry (every strip is flown nose first along its line, see ``flown_heading``)."""
-    return RUNIN_M
-
-
 def runin_hold_and_acceptance(leg: Leg) -> tuple[float, float]:
     """NAV_WAYPOINT (p1 hold s, p2 acceptance m) of a PX4 run-in: obliques stop there (``RUNIN_HOLD_S``, p2 = 0:
     NAV_ACC_RAD), nadir strips turn onto their line ``RUNIN_ACCEPTANCE_M`` early."""
@@ -268,7 +263,7 @@ def _point(b: _Builder, p: RoutePoint, transit: float) -> None:
         b.gimbal(leg.gimbal_pitch_deg, gimbal_yaw)
         b.set_speed(transit)
         if _runs_in_and_out(b, leg):  # corner here, then straight on through the entry at the strip speed
-            lat, lon = _along_strip(leg, from_exit=False, metres=runin_m(leg))
+            lat, lon = _along_strip(leg, from_exit=False, metres=RUNIN_M)
             hold, accept = runin_hold_and_acceptance(leg)
             b.nav(NAV_WAYPOINT, lat, lon, w.alt_rel_m, hold, accept, 0.0, _heading(heading))
             b.set_speed(leg.speed_m_s)
